@@ -1,0 +1,1 @@
+//! Canonicalization passes (in progress).
