@@ -91,6 +91,23 @@ def write_manifest(path: str, entries: list[dict]) -> None:
         f.write("\n")
 
 
+def update_manifest(path: str, entries: list[dict]) -> None:
+    """Replace the entries of these cases in a manifest shared by several generators; drop entries whose
+    model file is gone."""
+    old = []
+    if os.path.exists(path):
+        with open(path, encoding="utf-8") as f:
+            old = json.load(f)
+    names = {e["case"] for e in entries}
+    base = os.path.dirname(path)
+    kept = [e for e in old if e["case"] not in names and os.path.exists(os.path.join(base, e["model"]))]
+    write_manifest(path, kept + entries)
+
+
+def i64_array(*v) -> np.ndarray:
+    return np.array(v, dtype=np.int64)
+
+
 def op_histogram(model: onnx.ModelProto) -> dict[str, int]:
     hist: dict[str, int] = {}
     for n in model.graph.node:
@@ -111,6 +128,8 @@ class Case:
         self.outputs: list = []  # (name, elem_type, declared shape or None = take from onnxruntime)
         self.dims: dict = {}
         self.external = False
+        self.producer = ("gapc-models-ops", "")
+        self.extra_opsets: list = []  # (domain, version) beyond the default domain
 
     # -- data -------------------------------------------------------------------------------------
     def rand(self, shape, dtype=np.float32, lo=None, hi=None):
@@ -162,10 +181,13 @@ class Case:
         graph = helper.make_graph(self.nodes, self.name, g_inputs, g_outputs, initializer=self.inits)
         model = helper.make_model(
             graph,
-            opset_imports=[helper.make_opsetid("", self.opset)],
+            opset_imports=[helper.make_opsetid("", self.opset)]
+            + [helper.make_opsetid(d, v) for d, v in self.extra_opsets],
             ir_version=IR_FOR_OPSET[self.opset],
-            producer_name="gapc-models-ops",
+            producer_name=self.producer[0],
         )
+        if self.producer[1]:
+            model.producer_version = self.producer[1]
         return model
 
     def build(self, root: str, rel_root: str) -> dict:
@@ -195,15 +217,21 @@ class Case:
             assert got.dtype == NP_OF[e], (self.name, n, got.dtype)
         outputs = dict(zip(names, results))
 
-        rel_dir = f"{rel_root}/{self.name}"
-        ins, outs = write_case_files(case_dir, rel_dir, "model.onnx", feeds, outputs)
-        return {
-            "case": self.name,
-            "op": self.op,
-            "opset": self.opset,
-            "model": f"{rel_dir}/model.onnx",
-            "inputs": ins,
-            "outputs": outs,
-            "dims": dict(sorted(self.dims.items())),
-            "notes": self.notes,
-        }
+        rel_dir = f"{rel_root}/{self.name}" if rel_root else self.name
+        return manifest_entry(case_dir, rel_dir, self.name, self.op, self.opset, feeds,
+                              outputs, self.dims, self.notes)
+
+
+def manifest_entry(case_dir, rel_dir, name, op, opset, feeds, outputs, dims, notes) -> dict:
+    """Write inputs and goldens beside `model.onnx` in case_dir and return its manifest entry."""
+    ins, outs = write_case_files(case_dir, rel_dir, "model.onnx", feeds, outputs)
+    return {
+        "case": name,
+        "op": op,
+        "opset": opset,
+        "model": f"{rel_dir}/model.onnx",
+        "inputs": ins,
+        "outputs": outs,
+        "dims": dict(sorted(dims.items())),
+        "notes": notes,
+    }
