@@ -1,1 +1,2 @@
-//! ONNX import (in progress).
+//! ONNX import into gapc-ir.
+pub mod proto;
