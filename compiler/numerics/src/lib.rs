@@ -1,0 +1,1 @@
+//! Numerics contract (in progress).
