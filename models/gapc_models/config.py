@@ -72,10 +72,12 @@ def _t3_name(tc, pyr, sa, gru):
 
 def table_configs() -> list[tuple[str, str, ModelConfig, dict]]:
     """(table, row label, config, paper values) for every configuration of Tables 1-3 and TinyDEVO.
+    Table 1 has no e_sigma column: its values come from the text (36.6 / 18.3) and, for 64/96, from Tables 2-3
+    (9.2; the text says 9.1 = 9.16 truncated).
     Paper values: params [M], macs [G], esigma [M], edges."""
     rows = []
     t1 = [(128, 384, 3.39, 154.7, 36.6), (64, 384, 3.39, 151.1, 36.6), (128, 192, 1.22, 51.2, 18.3),
-          (64, 192, 1.21, 47.7, 18.3), (64, 96, 0.62, 19.7, 9.1)]
+          (64, 192, 1.21, 47.7, 18.3), (64, 96, 0.62, 19.7, 9.2)]
     for mf, cf, p, m, e in t1:
         name = "devo" if (mf, cf) == (128, 384) else "t1_mf%d_cf%d" % (mf, cf)
         rows.append(("T1", "Ch %d/%d" % (mf, cf), DEVO.replace(name=name, ch_mf=mf, ch_cf=cf),

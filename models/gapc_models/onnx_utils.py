@@ -44,13 +44,16 @@ def _set_io_shapes(model, shapes: dict):
 
 def export(module, args, input_names, output_names, dynamic_axes, opset, metadata: dict, io_shapes=None) -> bytes:
     import torch
+    # PRESERVE (module in eval mode) skips the exporter's eval peephole, which would fold BatchNorm into the
+    # preceding Conv: the compiler is meant to do that folding itself.
+    assert not module.training
     if opset >= 18:
         torch.onnx.register_custom_op_symbolic("aten::scatter_reduce", _scatter_reduce_symbolic, opset)
     buf = io.BytesIO()
     with torch.no_grad():
         torch.onnx.export(module, args, buf, input_names=input_names, output_names=output_names,
                           dynamic_axes=dynamic_axes, opset_version=opset, do_constant_folding=True,
-                          dynamo=False)
+                          dynamo=False, training=torch.onnx.TrainingMode.PRESERVE)
     model = onnx.load_from_string(buf.getvalue())
     if io_shapes:
         _set_io_shapes(model, io_shapes)
