@@ -44,28 +44,22 @@ pub enum ImportError {
     #[error("the model uses ai.onnx opset {opset}; gapc supports opsets {min}..={max} (convert the model, e.g. with onnx.version_converter)")]
     UnsupportedOpset { opset: i64, min: i64, max: i64 },
 
-    #[error("node #{node_index} '{node_name}' ({op_type}, domain {}, opset {opset}) is not supported by gapc; supported ops: {supported}",
-        domain_display(domain))]
+    #[error("node #{node_index} '{node_name}' ({op_type}, domain {}, opset {opset}) is not supported by gapc; supported ops: {}",
+        domain_display(domain), crate::ops::SUPPORTED_OPS.join(", "))]
     UnsupportedOp {
         node_index: usize,
         node_name: String,
         op_type: String,
         domain: String,
         opset: i64,
-        supported: String,
     },
 
-    #[error("{node}: custom op {domain}::{op_type} is not supported yet")]
-    CustomOpNotYetSupported {
-        node: NodeRef,
-        domain: String,
-        op_type: String,
-    },
+    #[error("{node}: custom op {domain}::{} is not supported yet", node.op_type)]
+    CustomOpNotYetSupported { node: NodeRef, domain: String },
 
-    #[error("{node}: op {op_type} of domain '{domain}' (opset {opset}) is not supported by gapc; gapc knows the domains ai.onnx and ai.gapc")]
+    #[error("{node}: op {} of domain '{domain}' (opset {opset}) is not supported by gapc; gapc knows the domains ai.onnx and ai.gapc", node.op_type)]
     UnsupportedDomain {
         node: NodeRef,
-        op_type: String,
         domain: String,
         /// The opset the model imports for the domain, or "not imported".
         opset: String,

@@ -5,7 +5,7 @@
 use crate::attrs::Attrs;
 use crate::error::{ImportError, NodeRef};
 use crate::external::ExternalData;
-use crate::ops::{known_attrs, map_node, Builder, Mapped, NodeCtx, SUPPORTED_OPS};
+use crate::ops::{known_attrs, map_node, Builder, Mapped, NodeCtx};
 use crate::proto::{
     tensor_shape_proto::dimension, type_proto, ModelProto, TypeProto, ValueInfoProto,
 };
@@ -210,13 +210,11 @@ pub fn import_model(
             return Err(ImportError::CustomOpNotYetSupported {
                 node: r.clone(),
                 domain: GAPC_DOMAIN.into(),
-                op_type: n.op_type.clone(),
             });
         }
         if !domain.is_empty() {
             return Err(ImportError::UnsupportedDomain {
                 node: r.clone(),
-                op_type: n.op_type.clone(),
                 domain: domain.into(),
                 opset: opsets
                     .get(domain)
@@ -266,7 +264,6 @@ pub fn import_model(
                 op_type: n.op_type.clone(),
                 domain: n.domain.clone(),
                 opset,
-                supported: SUPPORTED_OPS.join(", "),
             })?;
         b.notices.extend(unknown);
         let first = match outs.first() {

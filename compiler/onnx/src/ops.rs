@@ -161,6 +161,24 @@ impl NodeCtx<'_> {
             })
     }
 
+    /// Inputs beyond what the op reads (trailing empty names aside) are an
+    /// error rather than silently dropped.
+    fn check_max(&self, max: usize) -> Result<(), ImportError> {
+        let got = self
+            .inputs
+            .iter()
+            .rposition(Option::is_some)
+            .map_or(0, |i| i + 1);
+        if got > max {
+            return Err(ImportError::TooManyInputs {
+                node: self.node.clone(),
+                got,
+                max,
+            });
+        }
+        Ok(())
+    }
+
     fn opt(&self, i: usize) -> Option<ValueId> {
         self.inputs.get(i).copied().flatten()
     }
@@ -172,6 +190,7 @@ impl NodeCtx<'_> {
         names: &[&'static str],
         required: usize,
     ) -> Result<Vec<Option<ValueId>>, ImportError> {
+        self.check_max(n)?;
         let mut v = Vec::with_capacity(n);
         for i in 0..n {
             if i < required {
@@ -237,6 +256,7 @@ impl NodeCtx<'_> {
         attr_until: i64,
         required: bool,
     ) -> Result<Option<ValueId>, ImportError> {
+        self.check_max(if self.opset < attr_until { 1 } else { 2 })?;
         if self.opset < attr_until {
             match self.attrs.ints("axes")? {
                 Some(axes) => Ok(Some(b.add_const(
@@ -555,7 +575,10 @@ pub(crate) fn map_node(
             };
             node(Op::Shape { start, end }, c.take(1, &["data"], 1)?)
         }
-        "Constant" => constant(c).map(|t| Some(Mapped::Constant(t))),
+        "Constant" => {
+            c.check_max(0)?;
+            constant(c).map(|t| Some(Mapped::Constant(t)))
+        }
         "ConstantOfShape" => {
             let value = match a.tensor("value")? {
                 None => Tensor::from_f32(vec![1], vec![0.0])
