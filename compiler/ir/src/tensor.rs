@@ -96,6 +96,19 @@ impl Data {
         })
     }
 
+    /// Elements `range` as a new buffer of the same type (`None` if out of
+    /// bounds).
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Option<Data> {
+        macro_rules! cut {
+            ($($v:ident),*) => {
+                match self {
+                    $(Data::$v(v) => Data::$v(v.get(range)?.to_vec()),)*
+                }
+            };
+        }
+        Some(cut!(F32, F64, F16, BF16, I8, U8, I16, U16, I32, U32, I64, U64, Bool))
+    }
+
     /// A zero-filled buffer of `len` elements of `dtype`.
     pub fn zeros(dtype: DType, len: usize) -> Data {
         match dtype {
@@ -236,6 +249,21 @@ impl Tensor {
         Tensor::new(dims, self.data)
     }
 
+    /// The `i`th slice along the first axis (a calibration or test sample
+    /// from a stacked `.npz` array), with that axis removed.
+    pub fn sample(&self, i: usize) -> Option<Tensor> {
+        let (&n, rest) = self.dims.split_first()?;
+        if i >= n {
+            return None;
+        }
+        let per = checked_numel(rest)?;
+        let data = self.data.slice(i * per..(i + 1) * per)?;
+        Some(Tensor {
+            dims: rest.to_vec(),
+            data,
+        })
+    }
+
     /// Bytes of the element storage.
     pub fn size_bytes(&self) -> usize {
         self.len() * self.dtype().size_bytes()
@@ -266,6 +294,14 @@ mod tests {
             Tensor::zeros(DType::F32, vec![usize::MAX, 2]),
             Err(TensorError::TooLarge { .. })
         ));
+    }
+
+    #[test]
+    fn sample_takes_one_slice_of_the_first_axis() {
+        let t = Tensor::from_i64(vec![3, 2], vec![0, 1, 2, 3, 4, 5]).unwrap();
+        assert_eq!(t.sample(1), Some(Tensor::from_i64(vec![2], vec![2, 3]).unwrap()));
+        assert_eq!(t.sample(3), None);
+        assert_eq!(Tensor::scalar_f32(1.0).sample(0), None);
     }
 
     #[test]
