@@ -176,13 +176,7 @@ pub fn round_half_even_f32(v: f32) -> i32 {
     if v.is_nan() {
         return 0;
     }
-    let c = if v > LIM {
-        LIM
-    } else if v < -LIM {
-        -LIM
-    } else {
-        v
-    };
+    let c = v.clamp(-LIM, LIM); // C: two comparisons (NaN was handled above)
     let r = (c + MAGIC) - MAGIC;
     r as i32 // integral and |r| ≤ 2^22: exact
 }
@@ -312,7 +306,7 @@ mod tests {
     fn f16_mul_and_add_are_correctly_rounded() {
         for a in (0..=0x7bffu16).step_by(97) {
             for b in (0..=0x7bffu16).step_by(89) {
-                let (x, y) = (f16::from_bits(a), f16::from_bits(b | 0x8000 * (a & 1)));
+                let (x, y) = (f16::from_bits(a), f16::from_bits(b | (0x8000 * (a & 1))));
                 let exact_mul = f64::from(f16_to_f32(x)) * f64::from(f16_to_f32(y));
                 assert_eq!(mul_f16(x, y), f16::from_f64(exact_mul));
                 let exact_add = f64::from(f16_to_f32(x)) + f64::from(f16_to_f32(y));

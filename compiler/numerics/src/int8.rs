@@ -254,6 +254,7 @@ fn hwc<T>(
             what: "per-channel requantization parameters",
         });
     }
+    #[allow(clippy::manual_is_multiple_of)] // rust-version 1.85 predates is_multiple_of
     if acc.len() % params.len() != 0 {
         return Err(NumericsError::LengthMismatch {
             what: "accumulators (not a multiple of the channel count)",
