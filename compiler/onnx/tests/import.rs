@@ -104,7 +104,7 @@ fn conv_kernel_mismatch_and_1d_are_errors() {
     let e = err(&one_node(
         13,
         n,
-        vec![f32_tensor("w", &[4, 3, 3], &vec![0.0; 36])],
+        vec![f32_tensor("w", &[4, 3, 3], &[0.0; 36])],
     ));
     assert!(e.contains("gapc supports only 2-D"), "{e}");
 }
