@@ -1,6 +1,8 @@
 //! Binds symbolic dims to the values given with `--dim NAME=VALUE`.
 //!
 //! Every `Dim::Named` in the graph whose name is bound becomes `Known`. A
+//! dim the model left unnamed is bound with a key `INPUT[AXIS]` (for example
+//! `--dim 'x[0]=3'`), which also works for named and known input dims. A
 //! graph input's first dim that is still named or unknown is taken to be the
 //! batch and becomes 1 (the name, if any, is bound to 1 everywhere), with a
 //! [`Notice`]. Any other unbound input dim is an error telling which flag to
@@ -24,7 +26,19 @@ pub fn run(g: &mut Graph, dims: &BTreeMap<String, usize>) -> Result<Vec<Notice>,
             _ => None,
         })
         .collect();
-    for name in dims.keys() {
+    let by_position = |key: &str| -> Option<(usize, usize)> {
+        let (input, rest) = key.strip_suffix(']')?.rsplit_once('[')?;
+        let axis: usize = rest.parse().ok()?;
+        let i = g.inputs.iter().position(|&v| g.value(v).name == input)?;
+        let rank = g.value(g.inputs[i]).ty.shape.rank()?;
+        (axis < rank).then_some((i, axis))
+    };
+    let mut positional = Vec::new();
+    for (name, &value) in dims {
+        if let Some((i, axis)) = by_position(name) {
+            positional.push((i, axis, value));
+            continue;
+        }
         if !model_names.contains(name) {
             return Err(PassError::UnknownDimName {
                 name: name.clone(),
@@ -33,7 +47,18 @@ pub fn run(g: &mut Graph, dims: &BTreeMap<String, usize>) -> Result<Vec<Notice>,
         }
     }
 
+    // Positional bindings first: they turn an input dim into a known one
+    // (and bind its name, if it has one).
     let mut bound = dims.clone();
+    for (i, axis, value) in positional {
+        let v = g.inputs[i];
+        if let Some(ds) = g.value_mut(v).ty.shape.0.as_mut() {
+            if let Dim::Named(s) = &ds[axis] {
+                bound.insert(s.clone(), value);
+            }
+            ds[axis] = Dim::Known(value);
+        }
+    }
     let mut notices = Vec::new();
     for &v in &g.inputs {
         let val = g.value(v);
@@ -45,11 +70,12 @@ pub fn run(g: &mut Graph, dims: &BTreeMap<String, usize>) -> Result<Vec<Notice>,
                 Dim::Known(_) => None,
                 Dim::Named(s) if bound.contains_key(s) => None,
                 Dim::Named(s) => Some(s.clone()),
-                Dim::Unknown => Some("?".to_string()),
+                Dim::Unknown => Some(format!("{}[{axis}]", val.name)),
             };
             let Some(dim) = unbound else { continue };
+            let unnamed = matches!(d, Dim::Unknown);
             if axis == 0 {
-                let what = if dim == "?" {
+                let what = if unnamed {
                     "is unknown".to_string()
                 } else {
                     format!("'{dim}' is unbound")
@@ -61,7 +87,7 @@ pub fn run(g: &mut Graph, dims: &BTreeMap<String, usize>) -> Result<Vec<Notice>,
                         val.name
                     ),
                 });
-                if dim != "?" {
+                if !unnamed {
                     bound.insert(dim, 1);
                 }
             } else {
@@ -151,6 +177,14 @@ mod tests {
 
         let mut g = graph(vec![Dim::Known(1), Dim::Unknown]);
         let e = run(&mut g, &BTreeMap::new()).unwrap_err();
-        assert!(e.to_string().contains("dim 1 ('?')"), "{e}");
+        assert!(e.to_string().contains("--dim x[1]=VALUE"), "{e}");
+        run(&mut g, &BTreeMap::from([("x[1]".to_string(), 5)])).unwrap();
+        assert_eq!(g.value(g.inputs[0]).ty.shape, Shape::known(&[1, 5]));
+        // Out of range axis is not a binding of that input.
+        let e = run(
+            &mut graph(vec![Dim::Unknown]),
+            &BTreeMap::from([("x[3]".to_string(), 5)]),
+        );
+        assert!(matches!(e, Err(PassError::UnknownDimName { .. })));
     }
 }

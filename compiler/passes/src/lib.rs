@@ -88,7 +88,7 @@ pub enum PassError {
     UnboundDim {
         input: String,
         axis: usize,
-        /// The dim's name, or `?` if the model left it unnamed.
+        /// The dim's name, or `INPUT[AXIS]` if the model left it unnamed.
         dim: String,
     },
     #[error("input '{input}' has unknown rank; the model must declare its shape")]
