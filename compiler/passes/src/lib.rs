@@ -188,3 +188,100 @@ pub fn canonicalize(
 
     Ok(notices)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::*;
+    use gapc_ir::{BinaryOp, Dim, Op, Shape, Tensor, TensorType, UnaryOp};
+
+    #[test]
+    fn pipeline_runs_passes_in_order_and_canonicalizes_a_small_cnn() {
+        let mut g = Graph::new("t");
+        let x = g.add_input(
+            "x",
+            TensorType::new(
+                gapc_ir::DType::F32,
+                Shape::from_dims(vec![
+                    Dim::Named("N".into()),
+                    Dim::Known(3),
+                    Dim::Named("H".into()),
+                    Dim::Known(8),
+                ]),
+            ),
+        );
+        let (y, _) = conv(&mut g, x, 4, 3, 1, false, conv_attrs(3, 1));
+        let c = 4;
+        let bn_params: Vec<_> = (0..4)
+            .map(|i| {
+                let v = rand_vec(c, 40 + i).iter().map(|v| v.abs() + 0.5).collect();
+                g.add_const(format!("bn{i}"), Tensor::from_f32(vec![c], v).unwrap())
+            })
+            .collect();
+        let mut ins = vec![y];
+        ins.extend(&bn_params);
+        let b = node(
+            &mut g,
+            Op::BatchNorm {
+                epsilon: 1e-5,
+                layout: Layout::Nchw,
+            },
+            &ins,
+        );
+        let r = node(&mut g, Op::Unary(UnaryOp::Relu), &[b]);
+        let i = node(&mut g, Op::Identity, &[r]);
+        let gp = node(
+            &mut g,
+            Op::GlobalAveragePool {
+                layout: Layout::Nchw,
+            },
+            &[i],
+        );
+        let f = node(&mut g, Op::Flatten { axis: 1 }, &[gp]);
+        let w = g.add_const("fc.w", rand_tensor(&[4, 2], 3));
+        let m = node(&mut g, Op::MatMul, &[f, w]);
+        let bias = g.add_const("fc.b", rand_tensor(&[2], 4));
+        let out = node(&mut g, Op::Binary(BinaryOp::Add), &[m, bias]);
+        g.outputs.push(out);
+
+        let opts = CanonOptions {
+            dims: BTreeMap::from([("H".to_string(), 6)]),
+            layout: Layout::Nhwc,
+            verify: true,
+        };
+        let mut seen = Vec::new();
+        let mut direct = g.clone();
+        let notes = canonicalize(&mut direct, &opts, &mut |name, _| seen.push(name)).unwrap();
+        assert_eq!(notes.len(), 1);
+        assert!(notes[0].message.contains("'N'"), "{}", notes[0].message);
+        // Numerics: the interpreter needs static inputs, so bind first.
+        let mut bound = g.clone();
+        bind_dims::run(&mut bound, &opts.dims).unwrap();
+        let rebind = CanonOptions {
+            dims: BTreeMap::new(),
+            ..opts
+        };
+        let after = check_pass(&bound, |g| {
+            canonicalize(g, &rebind, &mut |_, _| {}).unwrap();
+        });
+        assert_eq!(gapc_ir::print_graph(&after), gapc_ir::print_graph(&direct));
+        assert_eq!(seen, PASS_NAMES);
+        let ops: Vec<&str> = after
+            .order()
+            .iter()
+            .map(|&n| after.node(n).op.name())
+            .collect();
+        assert_eq!(
+            ops,
+            [
+                "Transpose",
+                "Conv",
+                "GlobalAveragePool",
+                "Transpose",
+                "Flatten",
+                "FullyConnected"
+            ]
+        );
+        assert_eq!(after.value(after.outputs[0]).name, g.value(out).name);
+    }
+}
