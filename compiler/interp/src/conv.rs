@@ -228,21 +228,45 @@ fn conv_nchw(g: &Geometry, x: &[f32], w: &[f32], bias: Option<&[f32]>) -> OpResu
 /// kernel taps in (kh, kw) order over whole output rows.
 fn depthwise(g: &Geometry, xg: &[f32], wg: &[f32], og: &mut [f32]) {
     let (hw, ohw, kk) = (g.h * g.w, g.oh * g.ow, g.kh * g.kw);
-    let plane = &xg[..hw.min(xg.len())];
-    for (oc, oplane) in og.chunks_mut(ohw.max(1)).enumerate() {
-        let taps = &wg[oc * kk..(oc + 1) * kk];
+    // per kernel column: the output columns whose tap lands in the input
+    let ranges: Vec<(usize, usize)> = (0..g.kw)
+        .map(|kx| {
+            let valid: Vec<usize> = (0..g.ow)
+                .filter(|&ox| g.src_col(ox, kx).is_some())
+                .collect();
+            match (valid.first(), valid.last()) {
+                (Some(&lo), Some(&hi)) => (lo, hi + 1),
+                _ => (0, 0),
+            }
+        })
+        .collect();
+    let Some(plane) = xg.get(..hw) else { return };
+    // every output channel of the group (channel multiplier) reads the same plane
+    for (oplane, taps) in og.chunks_mut(ohw.max(1)).zip(wg.chunks(kk.max(1))) {
         for ky in 0..g.kh {
             for kx in 0..g.kw {
                 let wt = taps[ky * g.kw + kx];
+                let (lo, hi) = ranges[kx];
+                if lo >= hi {
+                    continue;
+                }
+                // input column of output column `lo`; later ones step by the stride
+                let Some(ix0) = g.src_col(lo, kx) else {
+                    continue;
+                };
                 for oy in 0..g.oh {
                     let Some(iy) = g.src_row(oy, ky) else {
                         continue;
                     };
-                    let irow = &plane[iy * g.w..(iy + 1) * g.w];
-                    let orow = &mut oplane[oy * g.ow..(oy + 1) * g.ow];
-                    for (ox, o) in orow.iter_mut().enumerate() {
-                        if let Some(ix) = g.src_col(ox, kx) {
-                            *o += wt * irow[ix];
+                    let irow = &plane[iy * g.w + ix0..(iy + 1) * g.w];
+                    let orow = &mut oplane[oy * g.ow + lo..oy * g.ow + hi];
+                    if g.s[1] == 1 {
+                        for (o, x) in orow.iter_mut().zip(irow) {
+                            *o += wt * x;
+                        }
+                    } else {
+                        for (o, x) in orow.iter_mut().zip(irow.iter().step_by(g.s[1])) {
+                            *o += wt * x;
                         }
                     }
                 }
