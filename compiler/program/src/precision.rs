@@ -146,6 +146,11 @@ impl Precisions {
                     UnaryOp::Sigmoid | UnaryOp::Tanh | UnaryOp::Exp | UnaryOp::Sqrt | UnaryOp::Not,
                 ) => float,
                 Op::Binary(BinaryOp::Div | BinaryOp::Pow) => float,
+                Op::Quantize { .. } | Op::Dequantize { .. } => follow,
+                // Geometry: the paper runs correlation in fp16 and bundle
+                // adjustment in bf16.
+                Op::PatchCorr { .. } => ExecPrecision::Fp16,
+                Op::BundleAdjust { .. } => ExecPrecision::Bf16,
             };
             p.node.insert(n, e);
             for &o in &node.outputs {

@@ -141,47 +141,110 @@ pub enum ProgramError {
 /// Most errors reported before giving up (one planner bug tends to repeat).
 const MAX_ERRORS: usize = 64;
 
-/// An access region for hazard tracking.
+/// An access region for hazard tracking: `rows` rows of `row` bytes, `stride`
+/// apart, starting at `start` inside `buffer` (a 1-D range has `rows == 1`).
 #[derive(Clone, Copy)]
 struct Region {
     buffer: BufferId,
     start: u64,
     end: u64,
+    rows: u64,
+    row: u64,
+    stride: u64,
 }
 
-/// Absolute address range of a region of `buffer` (for overlap of aliased offsets).
-fn abs(p: &Program, r: Region) -> (Level, u64, u64) {
-    let b = &p.buffers[r.buffer];
-    (b.level, b.offset + r.start, b.offset + r.end)
+impl Region {
+    fn span(buffer: BufferId, start: u64, end: u64) -> Region {
+        Region {
+            buffer,
+            start,
+            end,
+            rows: 1,
+            row: end - start,
+            stride: end - start,
+        }
+    }
+    fn strided(buffer: BufferId, start: u64, rows: u64, row: u64, stride: u64) -> Region {
+        let end = if rows == 0 {
+            start
+        } else {
+            start + (rows - 1) * stride + row
+        };
+        if rows <= 1 || stride <= row {
+            return Region::span(buffer, start, end);
+        }
+        Region {
+            buffer,
+            start,
+            end,
+            rows,
+            row,
+            stride,
+        }
+    }
 }
 
 fn overlaps(p: &Program, a: Region, b: Region) -> bool {
-    let (la, sa, ea) = abs(p, a);
-    let (lb, sb, eb) = abs(p, b);
-    la == lb && sa < eb && sb < ea && ea > sa && eb > sb
+    let (Some(ba), Some(bb)) = (p.buffers.get(a.buffer), p.buffers.get(b.buffer)) else {
+        return false;
+    };
+    if ba.level != bb.level {
+        return false;
+    }
+    let (sa, ea) = (ba.offset + a.start, ba.offset + a.end);
+    let (sb, eb) = (bb.offset + b.start, bb.offset + b.end);
+    if !(sa < eb && sb < ea) {
+        return false;
+    }
+    // Same row pitch: interleaved column slices need not touch. Rows of A
+    // start at sa + i*S, rows of B at sb + j*S; they meet iff some k = j - i
+    // puts d + k*S in (-lb, la), d = sb - sa.
+    let (ra, rb) = (a.rows.max(1), b.rows.max(1));
+    let strided = ra > 1 || rb > 1;
+    let same = (ra == 1 || rb == 1 || a.stride == b.stride) && strided;
+    if !same {
+        return true;
+    }
+    let s = if ra > 1 { a.stride } else { b.stride } as i128;
+    let (la, lb) = (a.row as i128, b.row as i128);
+    let d = sb as i128 - sa as i128;
+    let (kmin, kmax) = (-(ra as i128 - 1), rb as i128 - 1);
+    let first = (-lb - d).div_euclid(s) + 1;
+    let k = first.max(kmin);
+    k <= kmax && d + k * s < la
 }
 
-/// Regions of a DMA's source and destination (rows * stride footprint).
+/// Regions of a DMA's source and destination.
 fn dma_regions(d: &Dma) -> (Region, Region) {
-    let span = |stride: u64| {
-        if d.rows <= 1 {
-            d.bytes
-        } else {
-            (d.rows - 1) * stride + d.row_bytes()
-        }
-    };
+    let r = d.row_bytes();
     (
-        Region {
-            buffer: d.src.buffer,
-            start: d.src.offset,
-            end: d.src.offset + span(d.src_stride),
-        },
-        Region {
-            buffer: d.dst.buffer,
-            start: d.dst.offset,
-            end: d.dst.offset + span(d.dst_stride),
-        },
+        Region::strided(d.src.buffer, d.src.offset, d.rows, r, d.src_stride),
+        Region::strided(d.dst.buffer, d.dst.offset, d.rows, r, d.dst_stride),
     )
+}
+
+/// A kernel operand as a region: collapsed to 2-D when its dims allow it.
+fn operand_region(op: &Operand) -> Region {
+    let e = op.dtype.size_bytes() as u64;
+    let mut groups: Vec<(u64, u64)> = Vec::new(); // (len, stride) from the innermost dim
+    for (&n, &st) in op.shape.iter().zip(&op.strides).rev() {
+        if n == 1 {
+            continue;
+        }
+        match groups.last_mut() {
+            Some(g) if g.0 * g.1 == st => g.0 *= n,
+            _ => groups.push((n, st)),
+        }
+    }
+    let start = op.addr.offset;
+    match groups.as_slice() {
+        [] => Region::span(op.addr.buffer, start, start + e),
+        [(n, st)] if *st == e => Region::span(op.addr.buffer, start, start + n * e),
+        [(n1, st1), (n2, st2)] if *st1 == e => {
+            Region::strided(op.addr.buffer, start, *n2, n1 * e, *st2)
+        }
+        _ => Region::span(op.addr.buffer, start, start + op.span_bytes()),
+    }
 }
 
 struct Outstanding {
@@ -441,11 +504,7 @@ fn check_jobs(p: &Program, target: &Target, errs: &mut Vec<ProgramError>) {
                 let mut writes = Vec::new();
                 let mut ok = true;
                 for op in &k.operands {
-                    let r = Region {
-                        buffer: op.addr.buffer,
-                        start: op.addr.offset,
-                        end: op.addr.offset + op.span_bytes(),
-                    };
+                    let r = operand_region(op);
                     if op.shape.len() != op.strides.len() {
                         errs.push(ProgramError::BadKernel {
                             job: j,
