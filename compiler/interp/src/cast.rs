@@ -146,3 +146,54 @@ mod tests {
         assert_eq!(cast(&r, DType::I64).unwrap().as_i64().unwrap()[1], 65536);
     }
 }
+
+/// `Quantize`: q = clamp(round_half_even(x / scale) + zero_point) in the
+/// range of `to` (int8 or uint8), the division done in f32.
+pub(crate) fn quantize(x: &Tensor, scale: f32, zero_point: i32, to: DType) -> OpResult<Tensor> {
+    let (lo, hi) = match to {
+        DType::I8 => (-128i32, 127i32),
+        DType::U8 => (0, 255),
+        other => {
+            return Err(crate::OpError(format!(
+                "Quantize to {other}: only int8 and uint8 are quantized storage types"
+            )))
+        }
+    };
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(crate::OpError(format!(
+            "Quantize scale {scale} must be positive"
+        )));
+    }
+    let q = |v: f64| -> i32 {
+        let r = ((v as f32) / scale).round_ties_even();
+        // f32 → i32 `as` saturates and maps NaN to 0: defined, unlike C.
+        (r as i32).saturating_add(zero_point).clamp(lo, hi)
+    };
+    let vals = x.data().to_f64_vec();
+    let data = match to {
+        DType::I8 => Data::I8(vals.iter().map(|&v| q(v) as i8).collect()),
+        _ => Data::U8(vals.iter().map(|&v| q(v) as u8).collect()),
+    };
+    tensor(x.dims().to_vec(), data)
+}
+
+/// `Dequantize`: x = scale · (q − zero_point), computed in f32, then stored
+/// as `to`.
+pub(crate) fn dequantize(x: &Tensor, scale: f32, zero_point: i32, to: DType) -> OpResult<Tensor> {
+    let q: Vec<i64> = x.data().to_i64_vec().ok_or_else(|| {
+        crate::OpError(format!(
+            "Dequantize takes an integer tensor, got {}",
+            x.dtype()
+        ))
+    })?;
+    let f: Vec<f32> = q
+        .iter()
+        .map(|&v| scale * (v - zero_point as i64) as f32)
+        .collect();
+    let t = tensor(x.dims().to_vec(), Data::F32(f))?;
+    if to == DType::F32 {
+        Ok(t)
+    } else {
+        cast(&t, to)
+    }
+}

@@ -140,6 +140,20 @@ pub fn eval_op(op: &Op, inputs: &[Option<&Tensor>]) -> Result<Vec<Tensor>, OpErr
             }
             shape_ops::dropout(x()?)
         }
+        Op::Quantize {
+            scale,
+            zero_point,
+            to,
+        } => one(cast::quantize(x()?, *scale, *zero_point, *to)),
+        Op::Dequantize {
+            scale,
+            zero_point,
+            to,
+        } => one(cast::dequantize(x()?, *scale, *zero_point, *to)),
+        Op::PatchCorr { .. } | Op::BundleAdjust { .. } => Err(OpError(format!(
+            "{} (ai.gapc) is not implemented by the f32 interpreter yet",
+            op.name()
+        ))),
     }
 }
 

@@ -199,6 +199,31 @@ pub enum Op {
     Identity,
     /// data, ratio?, training_mode? → out, mask?  (inference: identity)
     Dropout,
+    /// x (float) → int8/uint8 `to`: q = clamp(round_half_even(x / scale) + zero_point).
+    /// An explicit storage conversion inserted by quantization.
+    Quantize {
+        scale: f32,
+        zero_point: i32,
+        to: DType,
+    },
+    /// q (int8/uint8) → float `to`: x = scale · (q − zero_point).
+    Dequantize {
+        scale: f32,
+        zero_point: i32,
+        to: DType,
+    },
+    /// ai.gapc PatchCorr (docs/custom-ops.md): gmap [P,C,3,3], fmap [F,C,H,W],
+    /// coords [E,2,3,3], kk [E], jj [E] → corr [E, 2r+1, 2r+1, 3, 3].
+    PatchCorr { radius: usize },
+    /// ai.gapc BundleAdjust (docs/custom-ops.md): poses [N,7], patches [P,3],
+    /// intrinsics [4], target [E,2], weight [E,2], ii, jj, kk [E]
+    /// → poses_out [N,7], patches_out [P,3].
+    BundleAdjust {
+        t0: usize,
+        iterations: usize,
+        lmbda: f32,
+        ep: f32,
+    },
 }
 
 impl Op {
@@ -256,6 +281,10 @@ impl Op {
             Op::Pad { .. } => "Pad",
             Op::Identity => "Identity",
             Op::Dropout => "Dropout",
+            Op::Quantize { .. } => "Quantize",
+            Op::Dequantize { .. } => "Dequantize",
+            Op::PatchCorr { .. } => "PatchCorr",
+            Op::BundleAdjust { .. } => "BundleAdjust",
         }
     }
 
@@ -276,6 +305,8 @@ impl Op {
             | Op::Shape { .. }
             | Op::ConstantOfShape { .. }
             | Op::Cast { .. }
+            | Op::Quantize { .. }
+            | Op::Dequantize { .. }
             | Op::Identity => (1, Some(1)),
             Op::Clip => (1, Some(3)),
             Op::BatchNorm { .. } => (5, Some(5)),
@@ -289,6 +320,8 @@ impl Op {
             Op::ScatterElements { .. } | Op::Where => (3, Some(3)),
             Op::Pad { .. } => (2, Some(4)),
             Op::Dropout => (1, Some(3)),
+            Op::PatchCorr { .. } => (5, Some(5)),
+            Op::BundleAdjust { .. } => (8, Some(8)),
         }
     }
 
@@ -296,6 +329,7 @@ impl Op {
     pub fn output_arity(&self) -> (usize, usize) {
         match self {
             Op::Dropout => (1, 2),
+            Op::BundleAdjust { .. } => (2, 2),
             _ => (1, 1),
         }
     }
@@ -430,6 +464,32 @@ impl Op {
             }
             Op::Pad { mode } => {
                 let _ = write!(s, "mode={mode:?}");
+            }
+            Op::Quantize {
+                scale,
+                zero_point,
+                to,
+            }
+            | Op::Dequantize {
+                scale,
+                zero_point,
+                to,
+            } => {
+                let _ = write!(s, "scale={scale:e} zp={zero_point} to={to}");
+            }
+            Op::PatchCorr { radius } => {
+                let _ = write!(s, "radius={radius}");
+            }
+            Op::BundleAdjust {
+                t0,
+                iterations,
+                lmbda,
+                ep,
+            } => {
+                let _ = write!(
+                    s,
+                    "t0={t0} iterations={iterations} lmbda={lmbda:e} ep={ep:e}"
+                );
             }
             Op::MatMul
             | Op::Binary(_)

@@ -54,9 +54,6 @@ pub enum ImportError {
         opset: i64,
     },
 
-    #[error("{node}: custom op {domain}::{} is not supported yet", node.op_type)]
-    CustomOpNotYetSupported { node: NodeRef, domain: String },
-
     #[error("{node}: op {} of domain '{domain}' (opset {opset}) is not supported by gapc; gapc knows the domains ai.onnx and ai.gapc", node.op_type)]
     UnsupportedDomain {
         node: NodeRef,

@@ -5,7 +5,7 @@
 use crate::attrs::Attrs;
 use crate::error::{ImportError, NodeRef};
 use crate::external::ExternalData;
-use crate::ops::{known_attrs, map_node, Builder, Mapped, NodeCtx};
+use crate::ops::{known_attrs, map_gapc_node, map_node, Builder, Mapped, NodeCtx};
 use crate::proto::{
     tensor_shape_proto::dimension, type_proto, ModelProto, TypeProto, ValueInfoProto,
 };
@@ -206,13 +206,8 @@ pub fn import_model(
         } else {
             n.domain.as_str()
         };
-        if domain == GAPC_DOMAIN {
-            return Err(ImportError::CustomOpNotYetSupported {
-                node: r.clone(),
-                domain: GAPC_DOMAIN.into(),
-            });
-        }
-        if !domain.is_empty() {
+        let is_gapc = domain == GAPC_DOMAIN;
+        if !domain.is_empty() && !is_gapc {
             return Err(ImportError::UnsupportedDomain {
                 node: r.clone(),
                 domain: domain.into(),
@@ -257,14 +252,18 @@ pub fn import_model(
             opset,
             external,
         };
-        let mapped =
-            map_node(&n.op_type, &ctx, &mut b)?.ok_or_else(|| ImportError::UnsupportedOp {
-                node_index: r.index,
-                node_name: r.name.clone(),
-                op_type: n.op_type.clone(),
-                domain: n.domain.clone(),
-                opset,
-            })?;
+        let mapped = if is_gapc {
+            map_gapc_node(&n.op_type, &ctx)?
+        } else {
+            map_node(&n.op_type, &ctx, &mut b)?
+        };
+        let mapped = mapped.ok_or_else(|| ImportError::UnsupportedOp {
+            node_index: r.index,
+            node_name: r.name.clone(),
+            op_type: n.op_type.clone(),
+            domain: n.domain.clone(),
+            opset,
+        })?;
         b.notices.extend(unknown);
         let first = match outs.first() {
             Some(Some(v)) => *v,

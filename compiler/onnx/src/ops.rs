@@ -64,6 +64,8 @@ pub const SUPPORTED_OPS: &[&str] = &[
 /// ignores); anything else on a node becomes a notice.
 pub(crate) fn known_attrs(op_type: &str) -> &'static [&'static str] {
     match op_type {
+        "PatchCorr" => &["radius"],
+        "BundleAdjust" => &["t0", "iterations", "lmbda", "ep"],
         "Conv" => &[
             "kernel_shape",
             "strides",
@@ -298,6 +300,58 @@ fn scalar_or_vec(
     c: &NodeCtx,
 ) -> Result<Tensor, ImportError> {
     t.map_err(|e| c.invalid_node(format!("constant {dims:?}: {e}")))
+}
+
+/// Maps one node of the `ai.gapc` domain (docs/custom-ops.md). `Ok(None)`:
+/// the op type is not one of ours.
+pub(crate) fn map_gapc_node(op_type: &str, c: &NodeCtx) -> Result<Option<Mapped>, ImportError> {
+    let a = &c.attrs;
+    let count = |name: &'static str, default: i64, min: i64| -> Result<usize, ImportError> {
+        let v = a.int_or(name, default)?;
+        if v < min || v > 1 << 20 {
+            return Err(a.invalid(name, format!("must be in {min}..=2^20, is {v}")));
+        }
+        Ok(v as usize)
+    };
+    let positive = |name: &'static str, default: f32| -> Result<f32, ImportError> {
+        let v = a.float_or(name, default)?;
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(a.invalid(name, format!("must be a finite number ≥ 0, is {v}")));
+        }
+        Ok(v)
+    };
+    let (op, inputs) = match op_type {
+        "PatchCorr" => (
+            Op::PatchCorr {
+                radius: count("radius", 3, 0)?,
+            },
+            c.take(5, &["gmap", "fmap", "coords", "kk", "jj"], 5)?,
+        ),
+        "BundleAdjust" => (
+            Op::BundleAdjust {
+                t0: count("t0", 1, 0)?,
+                iterations: count("iterations", 2, 0)?,
+                lmbda: positive("lmbda", 1e-4)?,
+                ep: positive("ep", 1e-4)?,
+            },
+            c.take(
+                8,
+                &[
+                    "poses",
+                    "patches",
+                    "intrinsics",
+                    "target",
+                    "weight",
+                    "ii",
+                    "jj",
+                    "kk",
+                ],
+                8,
+            )?,
+        ),
+        _ => return Ok(None),
+    };
+    Ok(Some(Mapped::Node { op, inputs }))
 }
 
 /// Maps one default-domain node. `Ok(None)`: the op type is not supported.

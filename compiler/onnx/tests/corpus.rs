@@ -82,22 +82,13 @@ fn every_op_case_and_thirdparty_model_imports() {
 }
 
 #[test]
-fn tinydevo_models_import_and_custom_ops_are_reported() {
+fn tinydevo_models_import_including_the_custom_ops() {
     let files = onnx_files(&repo().join("models/onnx"));
     let mut failures = Vec::new();
     for p in &files {
         let name = p.file_name().unwrap().to_string_lossy().to_string();
-        let custom = name.starts_with("patchcorr") || name.starts_with("bundleadjust");
-        match import_file(p) {
-            Ok(_) if !custom => {}
-            Ok(_) => failures.push(format!("{name}: imported but has an ai.gapc op")),
-            Err(e) if custom => {
-                let msg = e.to_string();
-                if !msg.contains("custom op ai.gapc::") || !msg.contains("is not supported yet") {
-                    failures.push(format!("{name}: wrong message: {msg}"));
-                }
-            }
-            Err(e) => failures.push(format!("{name}: {e}")),
+        if let Err(e) = import_file(p) {
+            failures.push(format!("{name}: {e}"));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

@@ -1106,10 +1106,18 @@ fn error_messages() {
         .output("y");
     custom.nodes[0].domain = "ai.gapc".into();
     custom.extra_opsets.push(("ai.gapc".into(), 1));
-    assert_eq!(
-        err(&custom),
-        "node #0 'pc' (PatchCorr): custom op ai.gapc::PatchCorr is not supported yet"
+    // PatchCorr takes five inputs; the message names the first one missing.
+    let msg = err(&custom);
+    assert!(
+        msg.starts_with("node #0 'pc' (PatchCorr)") && msg.contains("fmap"),
+        "{msg}"
     );
+    let mut unknown_gapc = base()
+        .node(node("Frobnicate", "fr", &["x"], &["y"], vec![]))
+        .output("y");
+    unknown_gapc.nodes[0].domain = "ai.gapc".into();
+    unknown_gapc.extra_opsets.push(("ai.gapc".into(), 1));
+    assert!(err(&unknown_gapc).contains("(Frobnicate, domain ai.gapc, opset"));
     let mut other = base()
         .node(node("Fancy", "f", &["x"], &["y"], vec![]))
         .output("y");
