@@ -50,7 +50,30 @@ pub fn run(g: &mut Graph) -> Result<(), PassError> {
         }
     }
     eliminate_dead::run(g);
+    merge_duplicate_transposes(g);
     Ok(())
+}
+
+/// Branches that read the same NCHW value (a graph input feeding several
+/// stems) each got their own `to_nhwc` Transpose; later ones reuse the first.
+fn merge_duplicate_transposes(g: &mut Graph) {
+    let mut seen: Vec<(ValueId, Vec<usize>, ValueId)> = Vec::new();
+    for m in g.order().to_vec() {
+        let Some((x, p)) = own_perm(g, m) else {
+            continue;
+        };
+        let y = g.node(m).outputs[0];
+        if g.is_graph_output(y) {
+            continue;
+        }
+        match seen.iter().find(|(sx, sp, _)| *sx == x && *sp == p) {
+            Some(&(_, _, first)) => {
+                g.replace_uses(y, first);
+                g.remove_node(m);
+            }
+            None => seen.push((x, p, y)),
+        }
+    }
 }
 
 fn with_dims(g: &Graph, v: ValueId, dims: Vec<usize>) -> TensorType {
@@ -371,6 +394,26 @@ mod tests {
         assert_eq!(
             count_ops(&after, "Transpose"),
             4,
+            "{}",
+            gapc_ir::print_graph(&after)
+        );
+    }
+
+    #[test]
+    fn branches_on_one_input_share_its_transpose() {
+        let mut g = Graph::new("t");
+        let x = input(&mut g, "x", &[1, 2, 5, 5]);
+        let (a, _) = conv(&mut g, x, 3, 2, 1, true, conv_attrs(3, 1));
+        let (b, _) = conv(&mut g, x, 4, 2, 2, false, conv_attrs(1, 1));
+        g.outputs.extend([a, b]);
+        prepare(&mut g);
+        let after = check_pass(&g, |g| {
+            run(g).unwrap();
+            crate::infer_shapes::run(g).unwrap();
+        });
+        assert_eq!(
+            count_ops(&after, "Transpose"),
+            3,
             "{}",
             gapc_ir::print_graph(&after)
         );

@@ -39,18 +39,19 @@ fn real_models_canonicalize() {
             continue;
         };
         let mut g = imported.graph;
-        // The update operators take a symbolic edge count.
-        let has_edges = g.values.values().any(|v| {
-            v.ty.shape
-                .dims()
-                .is_some_and(|d| d.contains(&Dim::Named("edges".into())))
-        });
+        // Bind every symbolic non-batch input dim (edge counts, feature
+        // map sizes) to a small value; the batch defaults to 1.
         let mut opts = CanonOptions {
             verify: true,
             ..CanonOptions::default()
         };
-        if has_edges {
-            opts.dims.insert("edges".into(), 24);
+        for &v in &g.inputs {
+            for d in g.value(v).ty.shape.dims().unwrap_or(&[]).iter().skip(1) {
+                if let Dim::Named(n) = d {
+                    let value = if n == "edges" { 24 } else { 16 };
+                    opts.dims.insert(n.clone(), value);
+                }
+            }
         }
         match canonicalize(&mut g, &opts, &mut |_, _| {}) {
             Err(e) => failures.push(format!("{}: {e}", path.display())),
