@@ -102,50 +102,6 @@ pub(crate) fn cast(x: &Tensor, to: DType) -> OpResult<Tensor> {
     tensor(x.dims().to_vec(), d)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn float_to_int_truncates_toward_zero_and_never_panics() {
-        let x = Tensor::from_f32(vec![6], vec![1.7, -1.7, 2.5, -0.5, f32::NAN, 1e20]).unwrap();
-        let r = cast(&x, DType::I32).unwrap();
-        assert_eq!(r.data(), &Data::I32(vec![1, -1, 2, 0, 0, i32::MAX]));
-        let r = cast(&x, DType::I8).unwrap();
-        assert_eq!(r.data(), &Data::I8(vec![1, -1, 2, 0, 0, 127]));
-    }
-
-    #[test]
-    fn bool_round_trips_and_int_wraps() {
-        let x = Tensor::from_f32(vec![3], vec![0.0, -0.0, 0.1]).unwrap();
-        assert_eq!(
-            cast(&x, DType::Bool).unwrap().data(),
-            &Data::Bool(vec![false, false, true])
-        );
-        let b = Tensor::new(vec![2], Data::Bool(vec![true, false])).unwrap();
-        assert_eq!(cast(&b, DType::F32).unwrap().as_f32().unwrap(), &[1.0, 0.0]);
-        let i = Tensor::from_i64(vec![2], vec![300, -1]).unwrap();
-        assert_eq!(
-            cast(&i, DType::U8).unwrap().data(),
-            &Data::U8(vec![44, 255])
-        );
-    }
-
-    #[test]
-    fn f16_rounds_to_nearest_even() {
-        // 1 + 2^-11 lies exactly between two f16 values: ties to even (1.0)
-        let x = Tensor::from_f32(vec![2], vec![1.0 + 2f32.powi(-11), 65520.0]).unwrap();
-        let r = cast(&x, DType::F16).unwrap();
-        assert_eq!(
-            r.data(),
-            &Data::F16(vec![f16::from_f32(1.0), f16::INFINITY])
-        );
-        let back = cast(&r, DType::F32).unwrap();
-        assert_eq!(back.as_f32().unwrap()[0], 1.0);
-        let r = cast(&x, DType::BF16).unwrap();
-        assert_eq!(cast(&r, DType::I64).unwrap().as_i64().unwrap()[1], 65536);
-    }
-}
 
 /// `Quantize`: q = clamp(round_half_even(x / scale) + zero_point) in the
 /// range of `to` (int8 or uint8), the division done in f32.
@@ -195,5 +151,50 @@ pub(crate) fn dequantize(x: &Tensor, scale: f32, zero_point: i32, to: DType) -> 
         Ok(t)
     } else {
         cast(&t, to)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float_to_int_truncates_toward_zero_and_never_panics() {
+        let x = Tensor::from_f32(vec![6], vec![1.7, -1.7, 2.5, -0.5, f32::NAN, 1e20]).unwrap();
+        let r = cast(&x, DType::I32).unwrap();
+        assert_eq!(r.data(), &Data::I32(vec![1, -1, 2, 0, 0, i32::MAX]));
+        let r = cast(&x, DType::I8).unwrap();
+        assert_eq!(r.data(), &Data::I8(vec![1, -1, 2, 0, 0, 127]));
+    }
+
+    #[test]
+    fn bool_round_trips_and_int_wraps() {
+        let x = Tensor::from_f32(vec![3], vec![0.0, -0.0, 0.1]).unwrap();
+        assert_eq!(
+            cast(&x, DType::Bool).unwrap().data(),
+            &Data::Bool(vec![false, false, true])
+        );
+        let b = Tensor::new(vec![2], Data::Bool(vec![true, false])).unwrap();
+        assert_eq!(cast(&b, DType::F32).unwrap().as_f32().unwrap(), &[1.0, 0.0]);
+        let i = Tensor::from_i64(vec![2], vec![300, -1]).unwrap();
+        assert_eq!(
+            cast(&i, DType::U8).unwrap().data(),
+            &Data::U8(vec![44, 255])
+        );
+    }
+
+    #[test]
+    fn f16_rounds_to_nearest_even() {
+        // 1 + 2^-11 lies exactly between two f16 values: ties to even (1.0)
+        let x = Tensor::from_f32(vec![2], vec![1.0 + 2f32.powi(-11), 65520.0]).unwrap();
+        let r = cast(&x, DType::F16).unwrap();
+        assert_eq!(
+            r.data(),
+            &Data::F16(vec![f16::from_f32(1.0), f16::INFINITY])
+        );
+        let back = cast(&r, DType::F32).unwrap();
+        assert_eq!(back.as_f32().unwrap()[0], 1.0);
+        let r = cast(&x, DType::BF16).unwrap();
+        assert_eq!(cast(&r, DType::I64).unwrap().as_i64().unwrap()[1], 65536);
     }
 }
