@@ -1257,15 +1257,33 @@ impl<'a> Emitter<'a> {
             e.0 = e.0.min(j);
             e.1 = e.1.max(j);
         };
+        // A transfer keeps both ends busy until its wait.
+        let mut inflight: BTreeMap<(DmaEngine, u32), (BufferId, BufferId)> = BTreeMap::new();
+        let mut ne16: BTreeMap<u32, Vec<BufferId>> = BTreeMap::new();
         for (j, job) in self.jobs.iter() {
             match job {
                 Job::Dma(d) => {
                     touch(d.src.buffer, j);
                     touch(d.dst.buffer, j);
+                    inflight.insert((d.engine, d.transfer.0), (d.src.buffer, d.dst.buffer));
+                }
+                Job::DmaWait { engine, transfer } => {
+                    if let Some((a, z)) = inflight.remove(&(*engine, transfer.0)) {
+                        touch(a, j);
+                        touch(z, j);
+                    }
                 }
                 Job::Kernel(k) => {
                     for o in &k.operands {
                         touch(o.addr.buffer, j);
+                    }
+                    if let Some(sl) = k.ne16_slot {
+                        ne16.insert(sl, k.operands.iter().map(|o| o.addr.buffer).collect());
+                    }
+                }
+                Job::Ne16Wait { slot } => {
+                    for b in ne16.remove(slot).unwrap_or_default() {
+                        touch(b, j);
                     }
                 }
                 _ => {}
@@ -1289,7 +1307,7 @@ impl<'a> Emitter<'a> {
                 }
                 _ => first_use
                     .get(&id)
-                    .map(|&(a, z)| (a, JobId::new((z.index() + 1).min(last.index()))))
+                    .copied()
                     .unwrap_or((JobId::new(0), JobId::new(0))),
             };
         }

@@ -109,6 +109,7 @@ fn tinydevo_l1_sweep_16k_to_128k() {
                 l1_usable: Some(l1),
                 ..PlanOptions::default()
             };
+            eprintln!("{name} {kb}");
             let p = plan_ok(&g, &t, &opts);
             assert!(
                 p.usage(gapc_target::Level::L1).unwrap().peak <= l1,
@@ -119,35 +120,38 @@ fn tinydevo_l1_sweep_16k_to_128k() {
 }
 
 #[test]
-fn devo_plans_with_a_large_l3_and_reports_the_8mb_shortfall() {
-    let upd = load("devo_update", Some(47712));
-    let patch = load("devo_patchifier", None);
+fn devo_overflows_8mb_l3_and_plans_with_a_large_one() {
+    let graphs = [
+        ("devo_patch", load("devo_patchifier", None)),
+        ("devo_update", load("devo_update", Some(47712))),
+    ];
     for t in ["gap9", "gap8"] {
         let t = Target::builtin(t).unwrap();
-        let p = plan_ok(&patch, &t, &PlanOptions::default());
-        summary("devo_patch", &p);
-        match plan(
-            &upd,
-            &Precisions::default_policy_for(&upd, &t),
-            &t,
-            &PlanOptions::default(),
-        ) {
-            Err(PlanError::DoesNotFit {
-                level: "L3",
-                shortfall,
-                ..
-            }) => assert!(shortfall > 0),
-            other => panic!(
-                "expected an L3 overflow for DEVO at 8 MB, got {:?}",
-                other.map(|p| p.memory)
-            ),
+        for (name, g) in &graphs {
+            // The paper's DEVO needs far more than the EVK's 8 MB: a clear error.
+            match plan(
+                g,
+                &Precisions::default_policy_for(g, &t),
+                &t,
+                &PlanOptions::default(),
+            ) {
+                Err(PlanError::DoesNotFit {
+                    level: "L3",
+                    shortfall,
+                    ..
+                }) => assert!(shortfall > 0),
+                other => panic!(
+                    "{name}: expected an L3 overflow at 8 MB, got {:?}",
+                    other.map(|p| p.memory)
+                ),
+            }
+            let big = PlanOptions {
+                l3_bytes: Some(512 << 20),
+                ..PlanOptions::default()
+            };
+            let p = plan_ok(g, &t, &big);
+            summary(name, &p);
         }
-        let big = PlanOptions {
-            l3_bytes: Some(512 << 20),
-            ..PlanOptions::default()
-        };
-        let p = plan_ok(&upd, &t, &big);
-        summary("devo_update", &p);
     }
 }
 
@@ -161,7 +165,10 @@ fn debug_dump() {
         &g,
         &Precisions::default_policy_for(&g, &t),
         &t,
-        &PlanOptions::default(),
+        &PlanOptions {
+            l1_usable: std::env::var("L1").ok().and_then(|s| s.parse().ok()),
+            ..PlanOptions::default()
+        },
     ) {
         Ok(p) => p,
         Err(e) => {
@@ -175,4 +182,28 @@ fn debug_dump() {
             println!("{x}");
         }
     }
+}
+
+/// `cargo test --release -p gapc-plan --test models plan_time -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn plan_time() {
+    let t = Target::builtin("gap9").unwrap();
+    let gs = [
+        load("tinydevo_346x260_patchifier", None),
+        load("tinydevo_update", Some(4848)),
+    ];
+    let ps: Vec<Precisions> = gs
+        .iter()
+        .map(|g| Precisions::default_policy_for(g, &t))
+        .collect();
+    let start = std::time::Instant::now();
+    for (g, p) in gs.iter().zip(&ps) {
+        let prog = plan(g, p, &t, &PlanOptions::default()).unwrap();
+        std::hint::black_box(&prog);
+    }
+    println!(
+        "planning TinyDEVO patchifier + update: {:?}",
+        start.elapsed()
+    );
 }
