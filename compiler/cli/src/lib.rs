@@ -4,6 +4,7 @@
 //! everything below it works on values and returns typed errors, which are
 //! wrapped here with `anyhow` and a context line naming the file.
 
+pub mod compile;
 pub mod inspect;
 pub mod load;
 pub mod output;

@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
-use gapc_cli::{inspect, load, output, run};
+use gapc_cli::{compile, inspect, load, output, run};
 use gapc_ir::Layout;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -58,6 +58,39 @@ enum Command {
         #[arg(long, value_name = "PASS")]
         dump_after: Option<String>,
     },
+    /// Compile a model for a target: placement, tiling, memory plan, Program.
+    Compile(CompileArgs),
+}
+
+/// Arguments of `gapc compile`.
+#[derive(clap::Args)]
+struct CompileArgs {
+    /// The ONNX model.
+    model: PathBuf,
+    /// Target: a builtin name (gap9, gap8) or a target TOML file.
+    #[arg(long, default_value = "gap9")]
+    target: String,
+    /// Output directory (created; replaced files are written atomically).
+    #[arg(short = 'o', long = "out", value_name = "DIR")]
+    out: PathBuf,
+    /// Bind a symbolic dim: NAME=VALUE (repeatable).
+    #[arg(long = "dim", value_name = "NAME=VALUE")]
+    dims: Vec<String>,
+    /// Force an engine for nodes whose ONNX name matches GLOB: GLOB=ne16|cluster (repeatable).
+    #[arg(long = "engine", value_name = "GLOB=ENGINE")]
+    engines: Vec<String>,
+    /// Usable L1 bytes for the planner (default: the target's), e.g. 64k.
+    #[arg(long, value_name = "BYTES")]
+    l1_usable: Option<String>,
+    /// Usable L2 bytes for the planner (default: the target's), e.g. 1.25M.
+    #[arg(long, value_name = "BYTES")]
+    l2_usable: Option<String>,
+    /// L3 size of the board (default: the target's), e.g. 32M.
+    #[arg(long, value_name = "BYTES")]
+    l3_bytes: Option<String>,
+    /// Print the text IR after this canonicalization pass (or "all").
+    #[arg(long, value_name = "PASS")]
+    dump_after: Option<String>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -100,7 +133,126 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             layout,
             dump_after,
         } => cmd_run(model, dims, inputs, out, layout.into(), dump_after),
+        Command::Compile(args) => cmd_compile(args),
     }
+}
+
+fn check_dump_after(dump_after: &Option<String>) -> Result<()> {
+    if let Some(p) = dump_after {
+        if p != "all" && !gapc_passes::PASS_NAMES.contains(&p.as_str()) {
+            bail!(
+                "--dump-after {p}: no such pass; passes are: all, {}",
+                gapc_passes::PASS_NAMES.join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Import + canonicalize, printing notices and `--dump-after` output.
+fn load_canonical(
+    model: &std::path::Path,
+    dim_flags: &[String],
+    layout: Layout,
+    dump_after: &Option<String>,
+) -> Result<gapc_ir::Graph> {
+    check_dump_after(dump_after)?;
+    let loaded = load::load_model(model)?;
+    let mut g = loaded.graph;
+    for n in &loaded.notices {
+        eprintln!("note: {n}");
+    }
+    let opts = load::canon_options(dims_for(&g, dim_flags)?, layout);
+    let notices = gapc_passes::canonicalize(&mut g, &opts, &mut |pass, g| {
+        if dump_after.as_deref() == Some("all") || dump_after.as_deref() == Some(pass) {
+            eprintln!("; after {pass}\n{}", gapc_ir::print_graph(g));
+        }
+    })
+    .with_context(|| format!("cannot canonicalize '{}'", model.display()))?;
+    for n in load::format_notices(&notices) {
+        eprintln!("{n}");
+    }
+    Ok(g)
+}
+
+fn load_target(spec: &str) -> Result<gapc_target::Target> {
+    if gapc_target::BUILTIN_TARGETS.contains(&spec) {
+        return Ok(gapc_target::Target::builtin(spec)?);
+    }
+    let path = std::path::Path::new(spec);
+    if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+        return gapc_target::Target::from_file(path)
+            .with_context(|| format!("cannot load target description '{spec}'"));
+    }
+    bail!(
+        "--target {spec}: not a builtin target ({}) nor a .toml file",
+        gapc_target::BUILTIN_TARGETS.join(", ")
+    )
+}
+
+fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
+    let target = load_target(&a.target)?;
+    let g = load_canonical(&a.model, &a.dims, Layout::Nhwc, &a.dump_after)?;
+    compile::check_canonical(&g)?;
+    let precisions = gapc_program::Precisions::default_policy_for(&g, &target);
+    let opts = gapc_plan::PlanOptions {
+        engine_overrides: compile::parse_engine_overrides(&a.engines)?,
+        l1_usable: a
+            .l1_usable
+            .as_deref()
+            .map(compile::parse_bytes)
+            .transpose()?,
+        l2_usable: a
+            .l2_usable
+            .as_deref()
+            .map(compile::parse_bytes)
+            .transpose()?,
+        l3_bytes: a
+            .l3_bytes
+            .as_deref()
+            .map(compile::parse_bytes)
+            .transpose()?,
+    };
+    let program = gapc_plan::plan(&g, &precisions, &target, &opts)
+        .with_context(|| format!("cannot plan '{}' for {}", a.model.display(), a.target))?;
+    if let Err(errors) = gapc_program::validate_program(&program, &target) {
+        let list: Vec<String> = errors.iter().take(10).map(|e| format!("  {e}")).collect();
+        bail!(
+            "internal error (gapc bug): the planned Program is invalid ({} problems):\n{}",
+            errors.len(),
+            list.join("\n")
+        );
+    }
+    let files = vec![
+        (
+            PathBuf::from("program.txt"),
+            gapc_program::print_program(&program).into_bytes(),
+        ),
+        (
+            PathBuf::from("memory_map.json"),
+            serde_json::to_vec_pretty(&compile::memory_map(&program))?,
+        ),
+    ];
+    output::write_files_atomically(&a.out, &files)?;
+    eprintln!(
+        "compiled {} for {}: {} layers, {} jobs, modeled {} cycles",
+        a.model.display(),
+        program.target,
+        program.layers.len(),
+        program.jobs.len(),
+        program.modeled_cycles
+    );
+    for u in &program.memory {
+        eprintln!(
+            "  {}: peak {} of {} usable bytes (lower bound {})",
+            gapc_program::level_name(u.level),
+            inspect::group_digits(u.peak),
+            inspect::group_digits(u.usable),
+            inspect::group_digits(u.lower_bound)
+        );
+    }
+    eprintln!("wrote {}", a.out.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 /// User dims, falling back to the defaults recorded in the model.
@@ -142,31 +294,9 @@ fn cmd_run(
     layout: Layout,
     dump_after: Option<String>,
 ) -> Result<ExitCode> {
-    if let Some(p) = &dump_after {
-        if p != "all" && !gapc_passes::PASS_NAMES.contains(&p.as_str()) {
-            bail!(
-                "--dump-after {p}: no such pass; passes are: all, {}",
-                gapc_passes::PASS_NAMES.join(", ")
-            );
-        }
-    }
-    let loaded = load::load_model(&model)?;
-    let mut g = loaded.graph;
-    for n in &loaded.notices {
-        eprintln!("note: {n}");
-    }
     let inputs = load::read_inputs(&input_flags)?;
+    let g = load_canonical(&model, &dim_flags, layout, &dump_after)?;
     run::check_input_names(&g, &inputs)?;
-    let opts = load::canon_options(dims_for(&g, &dim_flags)?, layout);
-    let notices = gapc_passes::canonicalize(&mut g, &opts, &mut |pass, g| {
-        if dump_after.as_deref() == Some("all") || dump_after.as_deref() == Some(pass) {
-            eprintln!("; after {pass}\n{}", gapc_ir::print_graph(g));
-        }
-    })
-    .with_context(|| format!("cannot canonicalize '{}'", model.display()))?;
-    for n in load::format_notices(&notices) {
-        eprintln!("{n}");
-    }
     let outputs = gapc_interp::run(&g, &inputs)
         .with_context(|| format!("running '{}' failed", model.display()))?;
     let mut files = Vec::new();
