@@ -417,7 +417,7 @@ impl<'a> Emitter<'a> {
         }
         let w = model::tile_work(m, tile, res);
         let comp = cost::kernel_cycles(m.kind, &self.g.node(m.node).op, m.prec, &w, self.t);
-        once + nc * per_ct + nc * stream + n * comp.max(stream) - nc * stream.min(comp) + 0
+        once + nc * per_ct + nc * stream + n * comp.max(stream) - nc * stream.min(comp)
     }
 
     /// Picks the cheapest tile that fits; errors with the minimum's shortfall.
@@ -1297,9 +1297,7 @@ impl<'a> Emitter<'a> {
                 BufferKind::Io => {
                     let (a, z) = first_use.get(&id).copied().unwrap_or((JobId::new(0), last));
                     let is_in = buf.value.is_some_and(|v| self.g.inputs.contains(&v));
-                    let is_out = buf
-                        .value
-                        .is_some_and(|v| self.g.outputs.iter().any(|&o| o == v));
+                    let is_out = buf.value.is_some_and(|v| self.g.outputs.contains(&v));
                     (
                         if is_in { JobId::new(0) } else { a },
                         if is_out || !is_in { last } else { z },

@@ -5,7 +5,7 @@ use crate::cost::{self, Work};
 use crate::place::{in_dims, out_dims, Placement};
 use gapc_ir::{DType, Graph, NodeId, Op, ValueId};
 use gapc_program::{Access, Engine, ExecPrecision, KernelKind, OperandRole, Precisions};
-use gapc_target::{Level, Target};
+use gapc_target::Level;
 
 /// Halo mapping from output rows to input rows along one axis.
 #[derive(Clone, Copy, Debug)]
@@ -650,7 +650,7 @@ fn weight_bytes_per_cout(kind: KernelKind, w: &Work, prec: ExecPrecision) -> u64
     match kind {
         // Bit-plane packing, input channels padded to 16: 16 bits per plane per tap.
         KernelKind::Ne16Conv3x3 => cin_groups * bits * 9 * 2,
-        KernelKind::Ne16Depthwise3x3 => bits * 9 * 2 / 1,
+        KernelKind::Ne16Depthwise3x3 => bits * 9 * 2,
         KernelKind::Ne16Conv1x1 | KernelKind::Ne16Linear => cin_groups * bits * 2,
         _ => (w.k * bits).div_ceil(8),
     }

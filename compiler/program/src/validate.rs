@@ -611,7 +611,7 @@ fn check_dma_shape(p: &Program, j: JobId, d: &Dma, errs: &mut Vec<ProgramError>)
         bad(format!("{} bytes in {} rows", d.bytes, d.rows));
         return;
     }
-    if d.bytes % d.rows != 0 {
+    if !d.bytes.is_multiple_of(d.rows) {
         bad(format!(
             "{} bytes not a multiple of {} rows",
             d.bytes, d.rows
