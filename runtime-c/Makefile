@@ -1,0 +1,64 @@
+# gapc runtime-c: host build and unit tests.
+#   make -C runtime-c test    plain -O2 build + tests, then ASan/UBSan build + tests
+# Needs only gcc (or any C11 compiler with -fsanitize) and make.
+
+CC      ?= gcc
+CSTD    := -std=c11
+WARN    := -Wall -Wextra -Werror
+# The numerics contract: f32 evaluated in f32, no contraction, no fast-math.
+FPFLAGS := -ffp-contract=off -fno-fast-math
+CFLAGS_COMMON := $(CSTD) $(WARN) -O2 $(FPFLAGS) -DGAPC_HOST -Iinclude
+SANFLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g
+
+SRCS  := src/numerics.c src/pmsis_host.c src/kernels_int8.c src/kernels_f16.c src/ne16_host.c
+TESTS := test_vectors test_pmsis test_kernels
+HDRS  := $(wildcard include/*.h) tests/gapc_test.h
+
+BUILD := build
+
+.PHONY: all test test-plain test-sanitize clean
+all: $(addprefix $(BUILD)/plain/,$(TESTS))
+
+$(BUILD)/plain/test_vectors: tests/vectors/test_vectors.c $(SRCS) $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) -o $@ $< $(SRCS)
+$(BUILD)/plain/%: tests/%.c $(SRCS) $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) -o $@ $< $(SRCS)
+$(BUILD)/sanitize/test_vectors: tests/vectors/test_vectors.c $(SRCS) $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) $(SANFLAGS) -o $@ $< $(SRCS)
+$(BUILD)/sanitize/%: tests/%.c $(SRCS) $(HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_COMMON) $(SANFLAGS) -o $@ $< $(SRCS)
+
+# Runs every test binary of a variant, keeps each one's output in
+# $(BUILD)/<variant>/<test>.out and sums their "RESULT passed failed" lines.
+define run_variant
+	@set -e; p=0; f=0; \
+	for t in $(TESTS); do \
+	  args=""; [ $$t = test_vectors ] && args=tests/expected_hashes.txt; \
+	  if $(BUILD)/$(1)/$$t $$args > $(BUILD)/$(1)/$$t.out 2>&1; then rc=0; else rc=$$?; fi; \
+	  grep -v '^RESULT' $(BUILD)/$(1)/$$t.out | grep -E '^(FAIL|  )' || true; \
+	  r=$$(grep '^RESULT' $(BUILD)/$(1)/$$t.out | tail -1); \
+	  if [ -z "$$r" ]; then echo "$(1)/$$t: crashed (exit $$rc)"; tail -20 $(BUILD)/$(1)/$$t.out; f=$$((f+1)); continue; fi; \
+	  tp=$$(echo $$r | cut -d' ' -f2); tf=$$(echo $$r | cut -d' ' -f3); \
+	  if [ $$rc -ne 0 ] && [ $$tf -eq 0 ]; then tf=1; fi; \
+	  echo "$(1)/$$t: $$tp passed, $$tf failed"; p=$$((p+tp)); f=$$((f+tf)); \
+	done; \
+	echo "$$p $$f" > $(BUILD)/$(1)/summary
+endef
+
+test-plain: $(addprefix $(BUILD)/plain/,$(TESTS))
+	$(call run_variant,plain)
+
+test-sanitize: $(addprefix $(BUILD)/sanitize/,$(TESTS))
+	$(call run_variant,sanitize)
+
+test: test-plain test-sanitize
+	@set -- $$(cat $(BUILD)/plain/summary) $$(cat $(BUILD)/sanitize/summary); \
+	p=$$(($$1+$$3)); f=$$(($$2+$$4)); \
+	echo "$$p passed, $$f failed"; [ $$f -eq 0 ]
+
+clean:
+	rm -rf $(BUILD)

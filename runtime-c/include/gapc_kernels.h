@@ -1,0 +1,250 @@
+/*
+ * gapc cluster kernels and the NE16 host model.
+ *
+ * Cluster kernels take one argument struct and are written to be the entry
+ * of pi_cl_team_fork(n, kernel, &args): each core computes the output rows
+ * (or elements) [core·chunk, (core+1)·chunk) with chunk = ceil(rows / n),
+ * using pi_core_id() and pi_cl_team_nb_cores(). Every output element is
+ * computed by one loop in a fixed order, so results do not depend on the
+ * core count; called outside a fork a kernel computes everything.
+ *
+ * Layouts: activations HWC (channels last, contiguous), conv weights OHWI
+ * ([out_c][k_h][k_w][in_c / groups]), FC weights [N][K]. int32 accumulators
+ * wrap; requantization is gapc_requantize per output channel with the
+ * layer bias added to the accumulator first (numerics contract). An input
+ * zero point is folded into the bias by the compiler; padding reads
+ * `pad_value` (the input zero point) so that folding stays exact.
+ */
+#ifndef GAPC_KERNELS_H
+#define GAPC_KERNELS_H
+
+#include "gapc_numerics.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Element type of an int8-family tensor. */
+typedef enum { GAPC_S8 = 0, GAPC_U8 = 1 } gapc_i8type_t;
+
+/* Rows [*start, *end) of `rows` this core computes. */
+void gapc_core_split(uint32_t rows, uint32_t *start, uint32_t *end);
+
+/* ------------------------------------------------------ cluster int8 ---- */
+
+typedef struct {
+    const void *in;   /* [in_h][in_w][in_c], in_type */
+    const int8_t *w;  /* [out_c][k_h][k_w][in_c / groups] */
+    const int32_t *bias;          /* [out_c] or NULL */
+    const gapc_requant_t *rq;     /* [out_c] */
+    void *out;        /* [out_h][out_w][out_c], out_type */
+    uint32_t in_h, in_w, in_c;
+    uint32_t out_h, out_w, out_c;
+    uint32_t k_h, k_w, stride_h, stride_w, dil_h, dil_w; /* dilation 0 means 1 */
+    uint32_t pad_top, pad_left; /* bottom/right padding follows from out_h/out_w */
+    uint32_t groups;            /* 1 = dense, in_c = out_c = groups: depthwise */
+    int32_t pad_value;
+    gapc_i8type_t in_type, out_type;
+} gapc_conv_i8_args_t;
+/* Entry for pi_cl_team_fork; splits output rows. */
+void gapc_conv_i8(void *args);
+
+typedef struct {
+    const void *in;  /* [m][k], in_type */
+    const int8_t *w; /* [n][k] */
+    const int32_t *bias;      /* [n] or NULL */
+    const gapc_requant_t *rq; /* [n] */
+    void *out;       /* [m][n], out_type */
+    uint32_t m, k, n;
+    gapc_i8type_t in_type, out_type;
+} gapc_fc_i8_args_t;
+/* Splits output features n across cores (all m rows per feature). */
+void gapc_fc_i8(void *args);
+
+typedef enum { GAPC_POOL_MAX = 0, GAPC_POOL_AVG = 1 } gapc_pool_kind_t;
+typedef struct {
+    const int8_t *in; /* [in_h][in_w][c] */
+    int8_t *out;      /* [out_h][out_w][c] */
+    uint32_t in_h, in_w, c, out_h, out_w;
+    uint32_t k_h, k_w, stride_h, stride_w, pad_top, pad_left;
+    gapc_pool_kind_t kind;
+    /* avg: requantize(sum over in-bounds (x - zp_in)) with rq_by_count[count]
+     * when rq_by_count is set (count_include_pad = 0: count = in-bounds
+     * elements, 1..k_h*k_w), else with rq (padding counted as zp_in). */
+    int32_t zp_in;
+    const gapc_requant_t *rq;
+    const gapc_requant_t *rq_by_count; /* [k_h*k_w + 1] or NULL */
+} gapc_pool_i8_args_t;
+/* Max pool ignores padding (window clipped to the input). Splits rows. */
+void gapc_pool_i8(void *args);
+
+typedef struct {
+    const int8_t *a, *b;
+    int8_t *out;
+    uint32_t n;
+    gapc_add_params_t p;
+} gapc_add_i8_args_t;
+/* Residual add with two scales (gapc_add_i8); splits elements. */
+void gapc_add_i8_kernel(void *args);
+
+typedef struct {
+    const int8_t *in; /* [pixels][in_c] */
+    int8_t *out;      /* [pixels][out_c], writes channels [c_offset, c_offset + in_c) */
+    uint32_t pixels, in_c, out_c, c_offset;
+    int32_t zp_in;
+    gapc_requant_t rq; /* gapc_rescale(x, zp_in, rq) */
+} gapc_concat_i8_args_t;
+/* One input of a concat along channels, requantized to the output scale. */
+void gapc_concat_i8(void *args);
+
+/* ---------------------------------------------------------- NE16 host ---- */
+
+typedef enum {
+    GAPC_NE16_CONV3X3 = 0,
+    GAPC_NE16_DW3X3 = 1,
+    GAPC_NE16_CONV1X1 = 2,
+    GAPC_NE16_LINEAR = 3
+} gapc_ne16_mode_t;
+
+/* A functional NE16 job (not register-level): uint8 HWC input, int8 OHWI
+ * weights (unpacked), per-channel normquant with the bias folded in
+ * (gapc_ne16_fold), int8 or uint8 output per norm[0].out. Linear: in is
+ * [in_c], out [out_c], weights [out_c][in_c]. Depthwise: in_c == out_c. */
+typedef struct {
+    gapc_ne16_mode_t mode;
+    const uint8_t *in;
+    const int8_t *w;
+    const gapc_ne16_norm_t *norm; /* [out_c] */
+    void *out;
+    uint32_t in_h, in_w, in_c, out_h, out_w, out_c;
+    uint32_t stride; /* 1 or 2 (3x3 modes); 1 for 1x1 and linear */
+    uint32_t pad_top, pad_left, pad_bottom, pad_right; /* 0 or 1 each, 3x3 modes */
+    uint8_t pad_value;
+} gapc_ne16_job_t;
+
+enum {
+    GAPC_NE16_OK = 0,
+    GAPC_NE16_BAD_MODE = -1,
+    GAPC_NE16_BAD_STRIDE = -2,
+    GAPC_NE16_BAD_PADDING = -3,
+    GAPC_NE16_BAD_SHAPE = -4,
+    GAPC_NE16_BAD_NORM = -5,
+    GAPC_NE16_BAD_SLOT = -6,
+    GAPC_NE16_SLOT_BUSY = -7
+};
+
+/* Checks the job against what NE16 can do; 0 or a negative code. */
+int gapc_ne16_check(const gapc_ne16_job_t *job);
+/* Runs the job to completion (host model); returns gapc_ne16_check's code. */
+int gapc_ne16_run(const gapc_ne16_job_t *job);
+/* Two-slot job interface of the hardware: enqueue runs the job on the host
+ * and marks the slot busy until gapc_ne16_wait(slot); both are logged
+ * ("ne16-wait s<slot>"). Slots 0 and 1. */
+int gapc_ne16_enqueue(uint32_t slot, const gapc_ne16_job_t *job);
+int gapc_ne16_wait(uint32_t slot);
+/* Signed int8 activations fed as x + 128 (in place allowed). */
+void gapc_ne16_shift_input(const int8_t *in, uint8_t *out, size_t n);
+
+/* ------------------------------------------------------- cluster f16 ---- */
+
+typedef struct {
+    const gapc_f16_t *x; /* [rows][n] */
+    const gapc_f16_t *gamma, *beta; /* [n] */
+    gapc_f16_t *y;       /* [rows][n], may alias x */
+    uint32_t rows, n;
+    float eps;
+} gapc_layernorm_f16_args_t;
+void gapc_layernorm_f16_kernel(void *args); /* splits rows */
+
+typedef struct {
+    const gapc_f16_t *x; /* [rows][n] */
+    gapc_f16_t *y;       /* may alias x */
+    uint32_t rows, n;
+} gapc_softmax_f16_args_t;
+void gapc_softmax_f16_kernel(void *args); /* splits rows */
+
+typedef struct {
+    const gapc_f16_t *x; /* [m][k] */
+    const gapc_f16_t *w; /* [n][k] */
+    const gapc_f16_t *bias; /* [n] or NULL (zero) */
+    gapc_f16_t *y;       /* [m][n] */
+    uint32_t m, k, n;
+} gapc_fc_f16_args_t;
+void gapc_fc_f16_kernel(void *args); /* splits output features */
+
+/* Gather rows: y[i] = table[idx[i]] (rows of row_len elements of elem_bytes).
+ * Negative indices count from the end (ONNX); an index outside
+ * [-n_rows, n_rows) writes a zero row and sets *bad_index (if not NULL). */
+typedef struct {
+    const void *table;
+    const int32_t *idx;
+    void *y;
+    uint32_t n_idx, n_rows, row_len, elem_bytes;
+    int *bad_index;
+} gapc_gather_args_t;
+void gapc_gather_rows(void *args); /* splits indices */
+
+typedef enum { GAPC_SCATTER_ADD = 0, GAPC_SCATTER_MAX = 1 } gapc_scatter_kind_t;
+/* y[idx[i]] (op)= src[i] for i = 0..n_src-1 in index order, f16 rows,
+ * storage-rounded (add_f16; max keeps y unless f32(src) > f32(y)). Each
+ * core owns a range of destination rows and scans all i in order, so
+ * duplicates accumulate in the same order whatever the core count.
+ * Out-of-range indices are skipped and set *bad_index. */
+typedef struct {
+    const gapc_f16_t *src; /* [n_src][row_len] */
+    const int32_t *idx;    /* [n_src] */
+    gapc_f16_t *y;         /* [n_rows][row_len], read-modify-write */
+    uint32_t n_src, n_rows, row_len;
+    gapc_scatter_kind_t kind;
+    int *bad_index;
+} gapc_scatter_f16_args_t;
+void gapc_scatter_f16(void *args);
+
+typedef enum {
+    GAPC_EW_ADD = 0, GAPC_EW_SUB, GAPC_EW_MUL, GAPC_EW_DIV, /* binary */
+    GAPC_EW_EXP, GAPC_EW_SIGMOID, GAPC_EW_TANH, GAPC_EW_RSQRT, GAPC_EW_RECIP /* unary */
+} gapc_ew_op_t;
+typedef enum { GAPC_FT_F16 = 0, GAPC_FT_BF16 = 1 } gapc_ftype_t;
+/* y[i] = op(a[i], b[i]) or op(a[i]); b broadcasts when b_len divides n
+ * (b[i % b_len]). Storage-rounded per element, f16 or bf16. Splits
+ * elements; y may alias a. */
+typedef struct {
+    const uint16_t *a, *b;
+    uint16_t *y;
+    uint32_t n, b_len;
+    gapc_ew_op_t op;
+    gapc_ftype_t type;
+} gapc_elementwise_args_t;
+void gapc_elementwise_f16(void *args);
+
+/* Conversions (split elements). */
+typedef enum {
+    GAPC_CVT_I8_TO_F16 = 0, /* dequantize: f16((q - zp) * scale) */
+    GAPC_CVT_U8_TO_F16,
+    GAPC_CVT_F16_TO_I8,     /* quantize: clamp(rhe(x * inv_scale) + zp) */
+    GAPC_CVT_F16_TO_U8,
+    GAPC_CVT_I8_TO_BF16,
+    GAPC_CVT_BF16_TO_I8,
+    GAPC_CVT_F32_TO_F16,
+    GAPC_CVT_F16_TO_F32,
+    GAPC_CVT_F32_TO_BF16,
+    GAPC_CVT_BF16_TO_F32,
+    GAPC_CVT_F16_TO_BF16,
+    GAPC_CVT_BF16_TO_F16
+} gapc_cvt_t;
+typedef struct {
+    const void *x;
+    void *y;
+    uint32_t n;
+    gapc_cvt_t kind;
+    float scale;     /* dequantize */
+    float inv_scale; /* quantize */
+    int32_t zero_point;
+} gapc_convert_args_t;
+void gapc_convert(void *args);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* GAPC_KERNELS_H */

@@ -1,0 +1,174 @@
+/*
+ * Cluster fp16/bf16 kernels: LayerNorm, softmax, FC, gather, scatter-add/max,
+ * elementwise ops and conversions. All arithmetic is the numerics contract's
+ * (gapc_numerics.h); kernels only split rows/elements across cores.
+ */
+#include "gapc_kernels.h"
+
+#include <string.h>
+
+#ifdef GAPC_HOST
+#include "pmsis_host.h"
+#else
+#include "pmsis.h"
+#endif
+
+void gapc_layernorm_f16_kernel(void *args)
+{
+    const gapc_layernorm_f16_args_t *a = (const gapc_layernorm_f16_args_t *)args;
+    uint32_t r0, r1;
+    gapc_core_split(a->rows, &r0, &r1);
+    for (uint32_t r = r0; r < r1; r++) {
+        (void)gapc_layernorm_f16(a->x + (size_t)r * a->n, a->gamma, a->beta, a->eps, a->n, a->y + (size_t)r * a->n);
+    }
+}
+
+void gapc_softmax_f16_kernel(void *args)
+{
+    const gapc_softmax_f16_args_t *a = (const gapc_softmax_f16_args_t *)args;
+    uint32_t r0, r1;
+    gapc_core_split(a->rows, &r0, &r1);
+    for (uint32_t r = r0; r < r1; r++) {
+        (void)gapc_softmax_f16(a->x + (size_t)r * a->n, a->n, a->y + (size_t)r * a->n);
+    }
+}
+
+void gapc_fc_f16_kernel(void *args)
+{
+    const gapc_fc_f16_args_t *a = (const gapc_fc_f16_args_t *)args;
+    uint32_t n0, n1;
+    gapc_core_split(a->n, &n0, &n1);
+    for (uint32_t row = 0; row < a->m; row++) {
+        for (uint32_t o = n0; o < n1; o++) {
+            gapc_f16_t bias = a->bias ? a->bias[o] : 0;
+            a->y[(size_t)row * a->n + o] = gapc_linear_f16(a->x + (size_t)row * a->k, a->w + (size_t)o * a->k, a->k, bias);
+        }
+    }
+}
+
+void gapc_gather_rows(void *args)
+{
+    const gapc_gather_args_t *a = (const gapc_gather_args_t *)args;
+    size_t row_bytes = (size_t)a->row_len * a->elem_bytes;
+    uint32_t i0, i1;
+    gapc_core_split(a->n_idx, &i0, &i1);
+    for (uint32_t i = i0; i < i1; i++) {
+        int64_t k = a->idx[i];
+        if (k < 0) {
+            k += a->n_rows;
+        }
+        uint8_t *dst = (uint8_t *)a->y + (size_t)i * row_bytes;
+        if (k < 0 || k >= a->n_rows) {
+            memset(dst, 0, row_bytes);
+            if (a->bad_index) {
+                *a->bad_index = 1;
+            }
+        } else {
+            memcpy(dst, (const uint8_t *)a->table + (size_t)k * row_bytes, row_bytes);
+        }
+    }
+}
+
+void gapc_scatter_f16(void *args)
+{
+    const gapc_scatter_f16_args_t *a = (const gapc_scatter_f16_args_t *)args;
+    uint32_t d0, d1;
+    gapc_core_split(a->n_rows, &d0, &d1);
+    for (uint32_t i = 0; i < a->n_src; i++) {
+        int32_t d = a->idx[i];
+        if (d < 0 || (uint32_t)d >= a->n_rows) {
+            /* Reported once, by the core that owns row 0. */
+            if (d0 == 0 && d1 > 0 && a->bad_index) {
+                *a->bad_index = 1;
+            }
+            continue;
+        }
+        if ((uint32_t)d < d0 || (uint32_t)d >= d1) {
+            continue;
+        }
+        gapc_f16_t *y = a->y + (size_t)d * a->row_len;
+        const gapc_f16_t *s = a->src + (size_t)i * a->row_len;
+        for (uint32_t j = 0; j < a->row_len; j++) {
+            if (a->kind == GAPC_SCATTER_ADD) {
+                y[j] = gapc_add_f16(y[j], s[j]);
+            } else if (gapc_f16_to_f32(s[j]) > gapc_f16_to_f32(y[j])) {
+                y[j] = s[j];
+            }
+        }
+    }
+}
+
+static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
+{
+    switch (op) {
+    case GAPC_EW_ADD: return gapc_add_f16(x, b);
+    case GAPC_EW_SUB: return gapc_sub_f16(x, b);
+    case GAPC_EW_MUL: return gapc_mul_f16(x, b);
+    case GAPC_EW_DIV: return gapc_div_f16(x, b);
+    case GAPC_EW_EXP: return gapc_exp_f16(x);
+    case GAPC_EW_SIGMOID: return gapc_sigmoid_f16(x);
+    case GAPC_EW_TANH: return gapc_tanh_f16(x);
+    case GAPC_EW_RSQRT: return gapc_rsqrt_f16(x);
+    case GAPC_EW_RECIP: return gapc_recip_f16(x);
+    }
+    return GAPC_F16_CANONICAL_NAN;
+}
+
+static uint16_t ew_bf16(gapc_ew_op_t op, uint16_t x, uint16_t b)
+{
+    switch (op) {
+    case GAPC_EW_ADD: return gapc_add_bf16(x, b);
+    case GAPC_EW_SUB: return gapc_sub_bf16(x, b);
+    case GAPC_EW_MUL: return gapc_mul_bf16(x, b);
+    case GAPC_EW_DIV: return gapc_div_bf16(x, b);
+    case GAPC_EW_EXP: return gapc_exp_bf16(x);
+    case GAPC_EW_SIGMOID: return gapc_sigmoid_bf16(x);
+    case GAPC_EW_TANH: return gapc_tanh_bf16(x);
+    case GAPC_EW_RSQRT: return gapc_rsqrt_bf16(x);
+    case GAPC_EW_RECIP: return gapc_recip_bf16(x);
+    }
+    return GAPC_BF16_CANONICAL_NAN;
+}
+
+void gapc_elementwise_f16(void *args)
+{
+    const gapc_elementwise_args_t *a = (const gapc_elementwise_args_t *)args;
+    int binary = a->op <= GAPC_EW_DIV;
+    uint32_t i0, i1;
+    gapc_core_split(a->n, &i0, &i1);
+    for (uint32_t i = i0; i < i1; i++) {
+        uint16_t b = binary ? a->b[a->b_len ? i % a->b_len : i] : 0;
+        a->y[i] = a->type == GAPC_FT_BF16 ? ew_bf16(a->op, a->a[i], b) : ew_f16(a->op, a->a[i], b);
+    }
+}
+
+void gapc_convert(void *args)
+{
+    const gapc_convert_args_t *a = (const gapc_convert_args_t *)args;
+    uint32_t i0, i1;
+    gapc_core_split(a->n, &i0, &i1);
+    const int8_t *xs8 = (const int8_t *)a->x;
+    const uint8_t *xu8 = (const uint8_t *)a->x;
+    const uint16_t *x16 = (const uint16_t *)a->x;
+    const float *x32 = (const float *)a->x;
+    int8_t *ys8 = (int8_t *)a->y;
+    uint8_t *yu8 = (uint8_t *)a->y;
+    uint16_t *y16 = (uint16_t *)a->y;
+    float *y32 = (float *)a->y;
+    for (uint32_t i = i0; i < i1; i++) {
+        switch (a->kind) {
+        case GAPC_CVT_I8_TO_F16: y16[i] = gapc_dequantize_f16(xs8[i], a->zero_point, a->scale); break;
+        case GAPC_CVT_U8_TO_F16: y16[i] = gapc_dequantize_f16(xu8[i], a->zero_point, a->scale); break;
+        case GAPC_CVT_F16_TO_I8: ys8[i] = (int8_t)gapc_quantize_f16(x16[i], a->inv_scale, a->zero_point, -128, 127); break;
+        case GAPC_CVT_F16_TO_U8: yu8[i] = (uint8_t)gapc_quantize_f16(x16[i], a->inv_scale, a->zero_point, 0, 255); break;
+        case GAPC_CVT_I8_TO_BF16: y16[i] = gapc_dequantize_bf16(xs8[i], a->zero_point, a->scale); break;
+        case GAPC_CVT_BF16_TO_I8: ys8[i] = (int8_t)gapc_quantize_bf16(x16[i], a->inv_scale, a->zero_point, -128, 127); break;
+        case GAPC_CVT_F32_TO_F16: y16[i] = gapc_f16_from_f32(x32[i]); break;
+        case GAPC_CVT_F16_TO_F32: y32[i] = gapc_f16_to_f32(x16[i]); break;
+        case GAPC_CVT_F32_TO_BF16: y16[i] = gapc_bf16_from_f32(x32[i]); break;
+        case GAPC_CVT_BF16_TO_F32: y32[i] = gapc_bf16_to_f32(x16[i]); break;
+        case GAPC_CVT_F16_TO_BF16: y16[i] = gapc_f16_to_bf16(x16[i]); break;
+        case GAPC_CVT_BF16_TO_F16: y16[i] = gapc_bf16_to_f16(x16[i]); break;
+        }
+    }
+}

@@ -1,0 +1,489 @@
+/* Kernel tests: hand-computed int8 cases, NE16 host model against the
+ * cluster conv, f16 kernels against the numerics functions, and core-count
+ * independence (1, 2, 3 and 8 cores give the same bytes). */
+#include "gapc_kernels.h"
+#include "gapc_test.h"
+#include "pmsis_host.h"
+
+#include <string.h>
+
+static const gapc_requant_t RQ1 = {1, 0, 0, -128, 127}; /* identity, int8 */
+
+static void run_on(int cores, void (*k)(void *), void *args)
+{
+    if (cores == 0) {
+        k(args); /* outside a fork: all rows on "core 0 of 1" */
+    } else {
+        pi_cl_team_fork(cores, k, args);
+    }
+}
+
+static const int CORE_COUNTS[] = {0, 1, 2, 3, 8};
+#define N_COUNTS 5
+
+/* 4x4 input 1..16, 3x3 ones, pad 1: sums of each 3x3 neighbourhood. */
+TEST(conv3x3_on_4x4_hand_computed)
+{
+    int8_t x[16], w[9], y[16];
+    for (int i = 0; i < 16; i++) x[i] = (int8_t)(i + 1);
+    for (int i = 0; i < 9; i++) w[i] = 1;
+    /* scale 1, shift 1: round half up of sum/2. */
+    gapc_requant_t rq = {1, 1, 0, -128, 127};
+    static const int8_t want[16] = {7, 12, 15, 11, 17, 27, 32, 23, 29, 45, 50, 35, 23, 36, 39, 27};
+    for (int c = 0; c < N_COUNTS; c++) {
+        memset(y, 0x55, sizeof y);
+        gapc_conv_i8_args_t a = {x, w, NULL, &rq, y, 4, 4, 1, 4, 4, 1, 3, 3, 1, 1, 1, 1, 1, 1, 1, 0, GAPC_S8, GAPC_S8};
+        run_on(CORE_COUNTS[c], gapc_conv_i8, &a);
+        CHECK(memcmp(y, want, 16) == 0);
+    }
+    /* Stride 2: outputs at (0,0), (0,2), (2,0), (2,2). */
+    gapc_conv_i8_args_t a = {x, w, NULL, &rq, y, 4, 4, 1, 2, 2, 1, 3, 3, 2, 2, 1, 1, 1, 1, 1, 0, GAPC_S8, GAPC_S8};
+    pi_cl_team_fork(8, gapc_conv_i8, &a);
+    static const int8_t want2[4] = {7, 15, 29, 50};
+    CHECK(memcmp(y, want2, 4) == 0);
+    /* Padding with a non-zero value and a bias. */
+    int32_t bias = -10;
+    gapc_conv_i8_args_t b = {x, w, &bias, &RQ1, y, 4, 4, 1, 4, 4, 1, 3, 3, 1, 1, 1, 1, 1, 1, 1, -2, GAPC_S8, GAPC_S8};
+    pi_cl_team_fork(2, gapc_conv_i8, &b);
+    CHECK_EQ_INT(y[0], 14 + 5 * (-2) - 10); /* 5 padded taps read -2 */
+    CHECK_EQ_INT(y[5], 54 - 10);
+}
+
+TEST(depthwise_hand_computed)
+{
+    /* 3x3x2 input: channel 0 = 1..9, channel 1 = 10 everywhere. */
+    int8_t x[18], y[2];
+    for (int p = 0; p < 9; p++) {
+        x[2 * p] = (int8_t)(p + 1);
+        x[2 * p + 1] = 10;
+    }
+    int8_t w[18] = {1, 0, -1, 2, 0, -2, 1, 0, -1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
+    gapc_requant_t rq[2] = {RQ1, RQ1};
+    gapc_conv_i8_args_t a = {x, w, NULL, rq, y, 3, 3, 2, 1, 1, 2, 3, 3, 1, 1, 1, 1, 0, 0, 2, 0, GAPC_S8, GAPC_S8};
+    pi_cl_team_fork(8, gapc_conv_i8, &a);
+    CHECK_EQ_INT(y[0], 1 - 3 + 8 - 12 + 7 - 9); /* -8 */
+    CHECK_EQ_INT(y[1], 90);
+}
+
+TEST(fc_hand_computed)
+{
+    int8_t x[6] = {1, 2, 3, -1, 0, 4};
+    int8_t w[6] = {1, 1, 1, 2, -1, 0};
+    int32_t bias[2] = {10, -5};
+    gapc_requant_t rq[2] = {RQ1, {1, 0, 3, -128, 127}};
+    int8_t y[4];
+    for (int c = 0; c < N_COUNTS; c++) {
+        gapc_fc_i8_args_t a = {x, w, bias, rq, y, 2, 3, 2, GAPC_S8, GAPC_S8};
+        run_on(CORE_COUNTS[c], gapc_fc_i8, &a);
+        CHECK_EQ_INT(y[0], 16);
+        CHECK_EQ_INT(y[1], -2);
+        CHECK_EQ_INT(y[2], 13);
+        CHECK_EQ_INT(y[3], -4);
+    }
+    /* uint8 input, uint8 ReLU output: 200·1 + 100·(-1) = 100; 0·... */
+    uint8_t xu[2] = {200, 100};
+    int8_t wu[4] = {1, -1, -1, 0};
+    gapc_requant_t rqu[2] = {{1, 0, 0, 0, 255}, {1, 0, 0, 0, 255}};
+    uint8_t yu[2];
+    gapc_fc_i8_args_t b = {xu, wu, NULL, rqu, yu, 1, 2, 2, GAPC_U8, GAPC_U8};
+    pi_cl_team_fork(2, gapc_fc_i8, &b);
+    CHECK_EQ_INT(yu[0], 100);
+    CHECK_EQ_INT(yu[1], 0);
+}
+
+TEST(pools_hand_computed)
+{
+    int8_t x[16], y[4];
+    for (int i = 0; i < 16; i++) x[i] = (int8_t)(i + 1);
+    gapc_pool_i8_args_t a = {x, y, 4, 4, 1, 2, 2, 2, 2, 2, 2, 0, 0, GAPC_POOL_MAX, 0, NULL, NULL};
+    pi_cl_team_fork(3, gapc_pool_i8, &a);
+    static const int8_t want_max[4] = {6, 8, 14, 16};
+    CHECK(memcmp(y, want_max, 4) == 0);
+    gapc_requant_t quarter = {1, 2, 0, -128, 127};
+    a.kind = GAPC_POOL_AVG;
+    a.rq = &quarter;
+    pi_cl_team_fork(3, gapc_pool_i8, &a);
+    /* Sums 14, 22, 46, 54 over 4: 3.5 -> 4, 5.5 -> 6, 11.5 -> 12, 13.5 -> 14 (half up). */
+    static const int8_t want_avg[4] = {4, 6, 12, 14};
+    CHECK(memcmp(y, want_avg, 4) == 0);
+    /* count_include_pad = 0: 3x3 window, pad 1 on a 2x2 input covers the
+     * 4 elements everywhere; multiplier chosen per count. */
+    int8_t x2[4] = {4, 8, 12, 16}, y2[4];
+    gapc_requant_t by_count[10];
+    for (int i = 0; i < 10; i++) by_count[i] = RQ1;
+    by_count[4] = quarter;
+    gapc_pool_i8_args_t b = {x2, y2, 2, 2, 1, 2, 2, 3, 3, 1, 1, 1, 1, GAPC_POOL_AVG, 0, NULL, by_count};
+    pi_cl_team_fork(8, gapc_pool_i8, &b);
+    for (int i = 0; i < 4; i++) CHECK_EQ_INT(y2[i], 10);
+}
+
+TEST(residual_add_with_two_scales)
+{
+    int8_t a[3] = {10, -20, 100}, b[3] = {5, 5, -100}, y[3];
+    /* (3a + b) / 2, half up. */
+    gapc_add_i8_args_t args = {a, b, y, 3, {3, 1, 1, 0, 0, 0, -128, 127}};
+    pi_cl_team_fork(2, gapc_add_i8_kernel, &args);
+    CHECK_EQ_INT(y[0], 18);
+    CHECK_EQ_INT(y[1], -27);
+    CHECK_EQ_INT(y[2], 100);
+    args.p.zero_out = -1;
+    args.p.zero_a = 2; /* (3(a-2) + b)/2 - 1 */
+    pi_cl_team_fork(8, gapc_add_i8_kernel, &args);
+    CHECK_EQ_INT(y[0], 14);
+    CHECK_EQ_INT(y[1], -31);
+    CHECK_EQ_INT(y[2], 96);
+    args.p.qmin = -1; /* ReLU at the output zero point */
+    pi_cl_team_fork(8, gapc_add_i8_kernel, &args);
+    CHECK_EQ_INT(y[1], -1);
+}
+
+TEST(concat_requant_into_channel_slice)
+{
+    int8_t x[4] = {4, 6, -2, 10};
+    int8_t y[6] = {77, 0, 0, 77, 0, 0};
+    gapc_concat_i8_args_t a = {x, y, 2, 2, 3, 1, 2, {1, 1, 0, -128, 127}};
+    pi_cl_team_fork(8, gapc_concat_i8, &a);
+    static const int8_t want[6] = {77, 1, 2, 77, -2, 4};
+    CHECK(memcmp(y, want, 6) == 0);
+}
+
+/* Deterministic bytes for the larger cases. */
+static uint32_t lcg_state = 12345;
+static int32_t lcg_range(int32_t lo, int32_t hi)
+{
+    lcg_state = lcg_state * 1664525u + 1013904223u;
+    return lo + (int32_t)((lcg_state >> 8) % (uint32_t)(hi - lo + 1));
+}
+
+#define H 6
+#define W 5
+#define CI 16
+#define CO 8
+
+/* NE16 job on x + 128 with the folded, signed-input-corrected bias equals
+ * the cluster int8 conv on x, for 3x3 (stride 1 and 2), depthwise 3x3, 1x1
+ * and linear, int8 and uint8 (ReLU) outputs. */
+TEST(ne16_host_equals_cluster_conv)
+{
+    static int8_t x[H * W * CI], w[CO * 9 * CI], wdw[CI * 9];
+    static uint8_t xu[H * W * CI];
+    static int8_t yc[H * W * CI];
+    static uint8_t yn[H * W * CI];
+    int32_t bias[CI];
+    for (size_t i = 0; i < sizeof x; i++) x[i] = (int8_t)lcg_range(-128, 127);
+    for (size_t i = 0; i < sizeof w; i++) w[i] = (int8_t)lcg_range(-128, 127);
+    for (size_t i = 0; i < sizeof wdw; i++) wdw[i] = (int8_t)lcg_range(-128, 127);
+    for (int i = 0; i < CI; i++) bias[i] = lcg_range(-20000, 20000);
+    gapc_ne16_shift_input(x, xu, sizeof x);
+
+    struct {
+        gapc_ne16_mode_t mode;
+        uint32_t k, stride, pad, out_c;
+        int unsigned_out;
+    } cases[] = {
+        {GAPC_NE16_CONV3X3, 3, 1, 1, CO, 0}, {GAPC_NE16_CONV3X3, 3, 2, 1, CO, 1},
+        {GAPC_NE16_CONV3X3, 3, 1, 0, CO, 0}, {GAPC_NE16_DW3X3, 3, 1, 1, CI, 0},
+        {GAPC_NE16_DW3X3, 3, 2, 1, CI, 1},   {GAPC_NE16_CONV1X1, 1, 1, 0, CO, 1},
+        {GAPC_NE16_LINEAR, 1, 1, 0, CO, 0},
+    };
+    for (size_t t = 0; t < sizeof cases / sizeof cases[0]; t++) {
+        int dw = cases[t].mode == GAPC_NE16_DW3X3;
+        int lin = cases[t].mode == GAPC_NE16_LINEAR;
+        uint32_t k = cases[t].k, s = cases[t].stride, pad = cases[t].pad, oc = cases[t].out_c;
+        uint32_t in_h = lin ? 1 : H, in_w = lin ? 1 : W;
+        uint32_t out_h = (in_h + 2 * pad - k) / s + 1, out_w = (in_w + 2 * pad - k) / s + 1;
+        uint32_t icw = dw ? 1 : CI;
+        const int8_t *wt = dw ? wdw : w;
+        gapc_requant_t rq[CI];
+        gapc_ne16_norm_t norm[CI];
+        int32_t nbias[CI];
+        for (uint32_t o = 0; o < oc; o++) {
+            int32_t sum = 0;
+            for (uint32_t i = 0; i < k * k * icw; i++) sum += wt[o * k * k * icw + i];
+            /* NE16 sees x + 128 everywhere, padding included (pad_value 128 =
+             * cluster pad 0), so the correction uses the full filter sum. */
+            nbias[o] = gapc_ne16_signed_input_bias(bias[o], sum);
+            int32_t zp = cases[t].unsigned_out ? 0 : (int32_t)o - 4;
+            rq[o] = (gapc_requant_t){(uint32_t)(100 + 9 * o), (uint8_t)(13 + o % 3), zp,
+                                     cases[t].unsigned_out ? 0 : -128, cases[t].unsigned_out ? 255 : 127};
+            CHECK_EQ_INT(gapc_ne16_fold(nbias[o], &rq[o], 8, &norm[o]), 0);
+            /* |acc| <= 144 taps x 255 x 128 = 4700160: folding is exact. */
+            CHECK(gapc_ne16_fits_without_wrap(-4700160, 4700160, &norm[o]));
+        }
+        gapc_conv_i8_args_t c = {x, wt, bias, rq, yc, in_h, in_w, lin ? CI : CI, out_h, out_w, oc, k, k, s, s, 1, 1,
+                                 pad, pad, dw ? CI : 1, 0, GAPC_S8, cases[t].unsigned_out ? GAPC_U8 : GAPC_S8};
+        pi_cl_team_fork(8, gapc_conv_i8, &c);
+        gapc_ne16_job_t j = {cases[t].mode, xu, wt, norm, yn, in_h, in_w, CI, out_h, out_w, oc, s, pad, pad, 0, 0, 128};
+        /* Bottom/right padding NE16 needs to give exactly out_h x out_w. */
+        j.pad_bottom = (out_h - 1) * s + k - in_h - pad;
+        j.pad_right = (out_w - 1) * s + k - in_w - pad;
+        CHECK_EQ_INT(gapc_ne16_enqueue((uint32_t)t % 2, &j), GAPC_NE16_OK);
+        CHECK_EQ_INT(gapc_ne16_enqueue((uint32_t)t % 2, &j), GAPC_NE16_SLOT_BUSY);
+        CHECK_EQ_INT(gapc_ne16_wait((uint32_t)t % 2), GAPC_NE16_OK);
+        size_t n = (size_t)out_h * out_w * oc;
+        CHECK(memcmp(yc, yn, n) == 0);
+        if (memcmp(yc, yn, n) != 0) printf("  NE16 case %zu differs from the cluster conv\n", t);
+    }
+}
+
+TEST(ne16_refuses_what_it_cannot_do)
+{
+    static uint8_t xu[4 * 4 * 16];
+    static int8_t w[16 * 16 * 9], y[4 * 4 * 16];
+    gapc_ne16_norm_t norm[16];
+    for (int i = 0; i < 16; i++) norm[i] = (gapc_ne16_norm_t){1, 8, 0, 0, 0, GAPC_NE16_OUT_S8};
+    gapc_ne16_job_t j = {GAPC_NE16_CONV3X3, xu, w, norm, y, 4, 4, 16, 4, 4, 16, 1, 1, 1, 1, 1, 0};
+    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_OK);
+    j.stride = 3;
+    CHECK_EQ_INT(gapc_ne16_run(&j), GAPC_NE16_BAD_STRIDE);
+    j.stride = 1;
+    j.pad_top = 2;
+    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_PADDING);
+    j.pad_top = 1;
+    j.out_h = 5;
+    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_SHAPE);
+    j.out_h = 4;
+    norm[3].scale = 256; /* does not fit 8 bits */
+    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_NORM);
+    norm[3].scale = 1;
+    j.mode = GAPC_NE16_CONV1X1;
+    j.stride = 2;
+    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_STRIDE);
+    CHECK_EQ_INT(gapc_ne16_enqueue(2, &j), GAPC_NE16_BAD_SLOT);
+}
+
+/* A random grouped conv with stride, dilation and asymmetric padding gives
+ * the same bytes on 1, 2, 3 and 8 cores and outside a fork. */
+TEST(conv_results_independent_of_core_count)
+{
+    enum { IH = 9, IW = 7, IC = 8, OC = 12, G = 4, KH = 3, KW = 2 };
+    static int8_t x[IH * IW * IC], w[OC * KH * KW * (IC / G)];
+    static uint8_t y[N_COUNTS][5 * 7 * OC];
+    int32_t bias[OC];
+    gapc_requant_t rq[OC];
+    for (size_t i = 0; i < sizeof x; i++) x[i] = (int8_t)lcg_range(-128, 127);
+    for (size_t i = 0; i < sizeof w; i++) w[i] = (int8_t)lcg_range(-128, 127);
+    for (int o = 0; o < OC; o++) {
+        bias[o] = lcg_range(-5000, 5000);
+        rq[o] = (gapc_requant_t){(uint32_t)lcg_range(1, 60000), (uint8_t)lcg_range(10, 20), lcg_range(0, 40), 0, 255};
+    }
+    for (int c = 0; c < N_COUNTS; c++) {
+        /* Stride (2, 1), dilation (2, 1), pad top 2, pad value 3; the last rows and column read padding. */
+        gapc_conv_i8_args_t a = {x, w, bias, rq, y[c], IH, IW, IC, 5, 7, OC, KH, KW, 2, 1, 2, 1, 2, 0, G, 3,
+                                 GAPC_S8, GAPC_U8};
+        run_on(CORE_COUNTS[c], gapc_conv_i8, &a);
+    }
+    for (int c = 1; c < N_COUNTS; c++) CHECK(memcmp(y[0], y[c], sizeof y[0]) == 0);
+    /* One element recomputed by hand from the definition: (oy, ox, oc) = (1, 3, 5). */
+    uint32_t acc = (uint32_t)bias[5];
+    int g = 5 / (OC / G);
+    for (int ky = 0; ky < KH; ky++)
+        for (int kx = 0; kx < KW; kx++)
+            for (int ic = 0; ic < IC / G; ic++) {
+                int iy = 1 * 2 + ky * 2 - 2, ix = 3 * 1 + kx * 1 - 0;
+                int32_t v = (iy < 0 || iy >= IH || ix >= IW) ? 3 : x[(iy * IW + ix) * IC + g * (IC / G) + ic];
+                acc += (uint32_t)(v * w[((5 * KH + ky) * KW + kx) * (IC / G) + ic]);
+            }
+    CHECK_EQ_INT(y[0][(1 * 7 + 3) * OC + 5], gapc_requantize(gapc_i32_from_u32(acc), &rq[5]));
+}
+
+static gapc_f16_t h(float v) { return gapc_f16_from_f32(v); }
+
+TEST(layernorm_and_softmax_kernels_match_numerics)
+{
+    enum { R = 5, N = 37 };
+    static gapc_f16_t x[R * N], y[N_COUNTS][R * N], gamma[N], beta[N], ref[N];
+    for (int i = 0; i < R * N; i++) x[i] = h((float)lcg_range(-3000, 3000) * 0.01f);
+    for (int i = 0; i < N; i++) {
+        gamma[i] = h((float)lcg_range(50, 150) * 0.01f);
+        beta[i] = h((float)lcg_range(-100, 100) * 0.01f);
+    }
+    float eps = gapc_f32_from_bits(0x3727C5ACu);
+    for (int c = 0; c < N_COUNTS; c++) {
+        gapc_layernorm_f16_args_t a = {x, gamma, beta, y[c], R, N, eps};
+        run_on(CORE_COUNTS[c], gapc_layernorm_f16_kernel, &a);
+    }
+    for (int r = 0; r < R; r++) {
+        CHECK_EQ_INT(gapc_layernorm_f16(x + r * N, gamma, beta, eps, N, ref), 0);
+        for (int c = 0; c < N_COUNTS; c++) CHECK(memcmp(y[c] + r * N, ref, sizeof ref) == 0);
+    }
+    for (int c = 0; c < N_COUNTS; c++) {
+        gapc_softmax_f16_args_t a = {x, y[c], R, N};
+        run_on(CORE_COUNTS[c], gapc_softmax_f16_kernel, &a);
+    }
+    for (int r = 0; r < R; r++) {
+        CHECK_EQ_INT(gapc_softmax_f16(x + r * N, N, ref), 0);
+        for (int c = 0; c < N_COUNTS; c++) CHECK(memcmp(y[c] + r * N, ref, sizeof ref) == 0);
+    }
+    /* Hand values: layernorm of [1, 3] (eps 0) is [-1, 1]; softmax of [0, 0] is [0.5, 0.5]. */
+    gapc_f16_t two[2] = {h(1.0f), h(3.0f)}, ones[2] = {h(1.0f), h(1.0f)}, zeros[2] = {0, 0}, out[2];
+    gapc_layernorm_f16_args_t ln = {two, ones, zeros, out, 1, 2, 0.0f};
+    pi_cl_team_fork(8, gapc_layernorm_f16_kernel, &ln);
+    CHECK_EQ_INT(out[0], 0xBC00);
+    CHECK_EQ_INT(out[1], 0x3C00);
+    gapc_softmax_f16_args_t sm = {zeros, out, 1, 2};
+    pi_cl_team_fork(8, gapc_softmax_f16_kernel, &sm);
+    CHECK_EQ_INT(out[0], 0x3800);
+    CHECK_EQ_INT(out[1], 0x3800);
+    /* In place. */
+    gapc_f16_t inplace[2] = {0, 0};
+    gapc_softmax_f16_args_t sm2 = {inplace, inplace, 1, 2};
+    pi_cl_team_fork(2, gapc_softmax_f16_kernel, &sm2);
+    CHECK_EQ_INT(inplace[0], 0x3800);
+}
+
+TEST(fc_f16_matches_linear)
+{
+    gapc_f16_t x[6] = {h(1), h(2), h(3), h(-1), h(0.5f), h(4)};
+    gapc_f16_t w[6] = {h(1), h(1), h(1), h(2), h(-1), h(0.25f)};
+    gapc_f16_t b[2] = {h(10), h(-5)}, y[4];
+    gapc_fc_f16_args_t a = {x, w, b, y, 2, 3, 2};
+    pi_cl_team_fork(8, gapc_fc_f16_kernel, &a);
+    CHECK_EQ_INT(y[0], h(16));
+    CHECK_EQ_INT(y[1], h(-4.25f)); /* 2·1 - 1·2 + 0.25·3 - 5 */
+    CHECK_EQ_INT(y[2], h(13.5f));
+    CHECK_EQ_INT(y[3], h(-6.5f)); /* -2 - 0.5 + 1 - 5 */
+}
+
+TEST(gather_and_scatter_rows)
+{
+    gapc_f16_t table[6] = {h(1), h(2), h(3), h(4), h(5), h(6)}, y[8];
+    int32_t idx[4] = {2, -1, 0, 5};
+    int bad = 0;
+    gapc_gather_args_t g = {table, idx, y, 4, 3, 2, 2, &bad};
+    pi_cl_team_fork(3, gapc_gather_rows, &g);
+    CHECK_EQ_INT(y[0], h(5));
+    CHECK_EQ_INT(y[2], h(5));
+    CHECK_EQ_INT(y[3], h(6));
+    CHECK_EQ_INT(y[4], h(1));
+    CHECK_EQ_INT(y[6], 0);
+    CHECK_EQ_INT(bad, 1);
+    /* Scatter-add with duplicates: y[1] = ((y1 + s0) + s2) in index order,
+     * f16-rounded after each add: 2048 + 1 rounds to 2048 twice, whereas
+     * adding the two sources first would give 2050. */
+    int32_t sidx[4] = {1, 0, 1, 7};
+    gapc_f16_t src[4] = {h(1), h(3), h(1), h(9)};
+    for (int c = 0; c < N_COUNTS; c++) {
+        gapc_f16_t acc[2] = {h(10), h(2048)};
+        int sbad = 0;
+        gapc_scatter_f16_args_t s = {src, sidx, acc, 4, 2, 1, GAPC_SCATTER_ADD, &sbad};
+        run_on(CORE_COUNTS[c], gapc_scatter_f16, &s);
+        CHECK_EQ_INT(acc[0], h(13));
+        CHECK_EQ_INT(acc[1], h(2048));
+        CHECK_EQ_INT(sbad, 1);
+    }
+    gapc_f16_t mx[2] = {h(2), h(0.5f)};
+    gapc_scatter_f16_args_t s = {src, sidx, mx, 3, 2, 1, GAPC_SCATTER_MAX, NULL};
+    pi_cl_team_fork(8, gapc_scatter_f16, &s);
+    CHECK_EQ_INT(mx[0], h(3));
+    CHECK_EQ_INT(mx[1], h(1));
+}
+
+TEST(elementwise_and_conversions)
+{
+    gapc_f16_t a[4] = {h(1), h(2), h(0), h(-3)}, b[2] = {h(2), h(0.5f)}, y[4];
+    gapc_elementwise_args_t e = {a, b, y, 4, 2, GAPC_EW_MUL, GAPC_FT_F16};
+    pi_cl_team_fork(3, gapc_elementwise_f16, &e);
+    CHECK_EQ_INT(y[0], h(2));
+    CHECK_EQ_INT(y[1], h(1));
+    CHECK_EQ_INT(y[2], 0);
+    CHECK_EQ_INT(y[3], h(-1.5f));
+    e.op = GAPC_EW_SIGMOID;
+    pi_cl_team_fork(8, gapc_elementwise_f16, &e);
+    CHECK_EQ_INT(y[2], 0x3800);
+    for (int i = 0; i < 4; i++) CHECK_EQ_INT(y[i], gapc_sigmoid_f16(a[i]));
+    e.op = GAPC_EW_EXP;
+    pi_cl_team_fork(8, gapc_elementwise_f16, &e);
+    CHECK_EQ_INT(y[2], 0x3C00);
+    e.op = GAPC_EW_DIV;
+    e.b_len = 0;
+    gapc_f16_t d[4] = {h(2), h(0), h(0), h(2)};
+    e.b = d;
+    pi_cl_team_fork(8, gapc_elementwise_f16, &e);
+    CHECK_EQ_INT(y[1], 0x7C00); /* 2/0 = inf */
+    CHECK_EQ_INT(y[2], GAPC_F16_CANONICAL_NAN); /* 0/0 */
+    uint16_t ba[2] = {0x3F80, 0x4040}, bb[2] = {0x3F80, 0x3F80}, by[2]; /* bf16 1, 3 */
+    gapc_elementwise_args_t eb = {ba, bb, by, 2, 2, GAPC_EW_ADD, GAPC_FT_BF16};
+    pi_cl_team_fork(2, gapc_elementwise_f16, &eb);
+    CHECK_EQ_INT(by[0], 0x4000);
+    CHECK_EQ_INT(by[1], 0x4080);
+
+    int8_t q[3] = {-3, 127, -128};
+    gapc_f16_t f[3];
+    gapc_convert_args_t c = {q, f, 3, GAPC_CVT_I8_TO_F16, 0.5f, 2.0f, -1};
+    pi_cl_team_fork(2, gapc_convert, &c);
+    CHECK_EQ_INT(f[0], 0xBC00); /* (-3 + 1) / 2 = -1 */
+    CHECK_EQ_INT(f[1], h(64));
+    int8_t back[3];
+    gapc_convert_args_t c2 = {f, back, 3, GAPC_CVT_F16_TO_I8, 0.5f, 2.0f, -1};
+    pi_cl_team_fork(8, gapc_convert, &c2);
+    CHECK(memcmp(back, q, 3) == 0);
+    gapc_f16_t halves[2] = {h(2.5f), h(-0.5f)};
+    int8_t r[2];
+    gapc_convert_args_t c3 = {halves, r, 2, GAPC_CVT_F16_TO_I8, 1.0f, 1.0f, 0};
+    gapc_convert(&c3);
+    CHECK_EQ_INT(r[0], 2); /* ties to even */
+    CHECK_EQ_INT(r[1], 0);
+    float fs[3] = {1.0f, 65520.0f, gapc_f32_from_bits(0x7FA00000u)};
+    uint16_t o[3];
+    gapc_convert_args_t c4 = {fs, o, 3, GAPC_CVT_F32_TO_F16, 0, 0, 0};
+    gapc_convert(&c4);
+    CHECK_EQ_INT(o[0], 0x3C00);
+    CHECK_EQ_INT(o[1], 0x7C00);
+    CHECK_EQ_INT(o[2], GAPC_F16_CANONICAL_NAN);
+    c4.kind = GAPC_CVT_F32_TO_BF16;
+    gapc_convert(&c4);
+    CHECK_EQ_INT(o[0], 0x3F80);
+    CHECK_EQ_INT(o[2], GAPC_BF16_CANONICAL_NAN);
+    float wide[3];
+    gapc_convert_args_t c5 = {o, wide, 3, GAPC_CVT_BF16_TO_F32, 0, 0, 0};
+    gapc_convert(&c5);
+    CHECK(wide[0] == 1.0f);
+}
+
+/* The executed job sequence of a small L2 -> L1 -> kernel -> L2 program,
+ * as an emitted program would log it. */
+TEST(tile_pipeline_through_dma_logs_jobs)
+{
+    gapc_host_reset();
+    gapc_host_log_capture(1);
+    int8_t *l2_in = pi_l2_malloc(16), *l2_out = pi_l2_malloc(4);
+    int8_t *l1_in = pi_cl_l1_malloc(NULL, 16), *l1_out = pi_cl_l1_malloc(NULL, 4);
+    for (int i = 0; i < 16; i++) l2_in[i] = (int8_t)(i + 1);
+    pi_cl_dma_cmd_t cmd;
+    pi_cl_dma_cmd((uintptr_t)l2_in, (uintptr_t)l1_in, 16, PI_CL_DMA_DIR_EXT2LOC, &cmd);
+    pi_cl_dma_wait(&cmd);
+    gapc_pool_i8_args_t a = {l1_in, l1_out, 4, 4, 1, 2, 2, 2, 2, 2, 2, 0, 0, GAPC_POOL_MAX, 0, NULL, NULL};
+    gapc_log_job("kernel", "ClusterPoolInt8 cluster(8)");
+    pi_cl_team_fork(8, gapc_pool_i8, &a);
+    pi_cl_dma_cmd((uintptr_t)l2_out, (uintptr_t)l1_out, 4, PI_CL_DMA_DIR_LOC2EXT, &cmd);
+    pi_cl_dma_wait(&cmd);
+    CHECK_EQ_INT(l2_out[3], 16);
+    const char *want = "dma cldma in L2@0x0 -> L1@0x0 bytes=0x10 rows=1 sstride=0x10 dstride=0x10 #1\n"
+                       "wait cldma #1\n"
+                       "kernel ClusterPoolInt8 cluster(8)\n"
+                       "dma cldma out L1@0x10 -> L2@0x10 bytes=0x4 rows=1 sstride=0x4 dstride=0x4 #2\n"
+                       "wait cldma #2\n";
+    CHECK(strcmp(gapc_host_log_text(), want) == 0);
+    if (strcmp(gapc_host_log_text(), want) != 0) printf("log was:\n%s", gapc_host_log_text());
+    gapc_host_log_capture(0);
+}
+
+int main(void)
+{
+    RUN(conv3x3_on_4x4_hand_computed);
+    RUN(depthwise_hand_computed);
+    RUN(fc_hand_computed);
+    RUN(pools_hand_computed);
+    RUN(residual_add_with_two_scales);
+    RUN(concat_requant_into_channel_slice);
+    RUN(ne16_host_equals_cluster_conv);
+    RUN(ne16_refuses_what_it_cannot_do);
+    RUN(conv_results_independent_of_core_count);
+    RUN(layernorm_and_softmax_kernels_match_numerics);
+    RUN(fc_f16_matches_linear);
+    RUN(gather_and_scatter_rows);
+    RUN(elementwise_and_conversions);
+    RUN(tile_pipeline_through_dma_logs_jobs);
+    return gapc_test_summary("test_kernels");
+}
