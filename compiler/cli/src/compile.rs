@@ -75,6 +75,59 @@ pub fn memory_map(p: &Program) -> MemoryMap {
     }
 }
 
+/// What `gapc compile` was asked, kept as `OUT/compile.json` so that
+/// `gapc simulate OUT` can rebuild the same Program (planning is
+/// deterministic) and simulate it with other budgets or blocks.
+#[derive(Debug, Serialize, serde::Deserialize)]
+pub struct Recorded {
+    pub model: std::path::PathBuf,
+    pub target: String,
+    pub dims: Vec<String>,
+    pub engines: Vec<String>,
+    pub l1_usable: Option<String>,
+    pub l2_usable: Option<String>,
+    pub l3_bytes: Option<String>,
+}
+
+/// The budget table printed when `--max-*` limits are missed.
+pub fn render_budget_misses(misses: &[gapc_sim::BudgetMiss]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    for m in misses {
+        let fmt = |v: f64| {
+            if m.unit == "ms" {
+                format!("{v:.2} ms")
+            } else {
+                format!("{} B", crate::inspect::group_digits(v.round() as u64))
+            }
+        };
+        let _ = writeln!(
+            s,
+            "budget missed: {} is {}, limit {} (over by {})",
+            m.budget,
+            fmt(m.achieved),
+            fmt(m.limit),
+            fmt(m.shortfall)
+        );
+        let what = if m.unit == "ms" {
+            "cycles"
+        } else {
+            "bytes live"
+        };
+        let _ = writeln!(s, "  {:<48} {:>16} {:>7}", "worst layers", what, "share");
+        for o in &m.offenders {
+            let _ = writeln!(
+                s,
+                "  {:<48} {:>16} {:>6.1}%",
+                o.layer,
+                crate::inspect::group_digits(o.value.round() as u64),
+                o.share * 100.0
+            );
+        }
+    }
+    s
+}
+
 /// Parses `GLOB=ne16|cluster` engine overrides.
 pub fn parse_engine_overrides(flags: &[String]) -> Result<Vec<(String, gapc_plan::EngineChoice)>> {
     flags

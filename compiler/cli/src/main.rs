@@ -58,8 +58,16 @@ enum Command {
         #[arg(long, value_name = "PASS")]
         dump_after: Option<String>,
     },
-    /// Compile a model for a target: placement, tiling, memory plan, Program.
+    /// Compile a model for a target: placement, tiling, memory plan, Program,
+    /// and a simulated latency/memory/energy report.
     Compile(CompileArgs),
+    /// Re-simulate a compiled output directory (e.g. with other budgets or blocks).
+    Simulate {
+        /// A directory written by `gapc compile`.
+        dir: PathBuf,
+        #[command(flatten)]
+        sim: SimArgs,
+    },
 }
 
 /// Arguments of `gapc compile`.
@@ -91,6 +99,29 @@ struct CompileArgs {
     /// Print the text IR after this canonicalization pass (or "all").
     #[arg(long, value_name = "PASS")]
     dump_after: Option<String>,
+    #[command(flatten)]
+    sim: SimArgs,
+}
+
+/// Simulation and budget flags (shared by `compile` and `simulate`).
+#[derive(clap::Args, Clone, Default)]
+struct SimArgs {
+    /// Group layers into a report block: NAME=PATTERN (glob or ONNX name prefix; repeatable).
+    /// Unmatched layers are grouped by the first component of their ONNX name.
+    #[arg(long = "block", value_name = "NAME=PATTERN")]
+    blocks: Vec<String>,
+    /// Latency budget in milliseconds (exit status 2 when missed).
+    #[arg(long, value_name = "MS")]
+    max_latency_ms: Option<f64>,
+    /// L1 budget in bytes (e.g. 64k); exit status 2 when the modeled peak exceeds it.
+    #[arg(long, value_name = "BYTES")]
+    max_l1: Option<String>,
+    /// L2 budget in bytes (e.g. 1M).
+    #[arg(long, value_name = "BYTES")]
+    max_l2: Option<String>,
+    /// L3 budget in bytes (e.g. 8M).
+    #[arg(long, value_name = "BYTES")]
+    max_l3: Option<String>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -134,6 +165,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             dump_after,
         } => cmd_run(model, dims, inputs, out, layout.into(), dump_after),
         Command::Compile(args) => cmd_compile(args),
+        Command::Simulate { dir, sim } => cmd_simulate(dir, sim),
     }
 }
 
@@ -223,6 +255,22 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             list.join("\n")
         );
     }
+    let sim_opts = gapc_sim::SimOptions {
+        blocks: parse_blocks(&a.sim.blocks)?,
+        ..gapc_sim::SimOptions::default()
+    };
+    let report = gapc_sim::simulate(&program, &target, &sim_opts).map_err(|e| {
+        anyhow::anyhow!("internal error (gapc bug): the simulator rejects the planned Program: {e}")
+    })?;
+    let recorded = compile::Recorded {
+        model: a.model.clone(),
+        target: a.target.clone(),
+        dims: a.dims.clone(),
+        engines: a.engines.clone(),
+        l1_usable: a.l1_usable.clone(),
+        l2_usable: a.l2_usable.clone(),
+        l3_bytes: a.l3_bytes.clone(),
+    };
     let files = vec![
         (
             PathBuf::from("program.txt"),
@@ -232,27 +280,110 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             PathBuf::from("memory_map.json"),
             serde_json::to_vec_pretty(&compile::memory_map(&program))?,
         ),
+        (PathBuf::from("report.json"), report.to_json().into_bytes()),
+        (
+            PathBuf::from("report.md"),
+            gapc_sim::render_markdown(&report).into_bytes(),
+        ),
+        (
+            PathBuf::from("trace.json"),
+            gapc_sim::chrome_trace(&report).into_bytes(),
+        ),
+        (
+            PathBuf::from("compile.json"),
+            serde_json::to_vec_pretty(&recorded)?,
+        ),
     ];
     output::write_files_atomically(&a.out, &files)?;
+    print_summary(&a.model.display().to_string(), &program, &report);
     eprintln!(
-        "compiled {} for {}: {} layers, {} jobs, modeled {} cycles",
-        a.model.display(),
-        program.target,
+        "wrote {}/{{report.json,report.md,trace.json,memory_map.json,program.txt}}",
+        a.out.display()
+    );
+    check_budgets(&report, &a.sim)
+}
+
+fn parse_blocks(flags: &[String]) -> Result<Vec<(String, String)>> {
+    flags
+        .iter()
+        .map(|f| match f.split_once('=') {
+            Some((n, p)) if !n.is_empty() && !p.is_empty() => Ok((n.to_string(), p.to_string())),
+            _ => bail!(
+                "--block '{f}' is not of the form NAME=PATTERN (e.g. --block encoder='/fnet*')"
+            ),
+        })
+        .collect()
+}
+
+fn print_summary(model: &str, program: &gapc_program::Program, r: &gapc_sim::SimReport) {
+    println!(
+        "{model} on {}: {:.2} ms ({} cycles at {} MHz), {:.2} mJ, {} layers, {} jobs (modeled)",
+        r.target,
+        r.latency_ms,
+        inspect::group_digits(r.total_cycles),
+        r.frequency_hz / 1_000_000,
+        r.energy_mj,
         program.layers.len(),
-        program.jobs.len(),
-        program.modeled_cycles
+        program.jobs.len()
     );
     for u in &program.memory {
-        eprintln!(
-            "  {}: peak {} of {} usable bytes (lower bound {})",
+        println!(
+            "  {}: peak {:>11} B of {:>11} B usable (lower bound {})",
             gapc_program::level_name(u.level),
             inspect::group_digits(u.peak),
             inspect::group_digits(u.usable),
             inspect::group_digits(u.lower_bound)
         );
     }
-    eprintln!("wrote {}", a.out.display());
-    Ok(ExitCode::SUCCESS)
+    for b in &r.blocks {
+        println!(
+            "  block {:<14} {:>10.2} ms",
+            b.name,
+            b.cycles as f64 * 1e3 / r.frequency_hz.max(1) as f64
+        );
+    }
+}
+
+/// Exit status 2 with a table of the worst offenders when a budget is missed.
+fn check_budgets(r: &gapc_sim::SimReport, s: &SimArgs) -> Result<ExitCode> {
+    let budgets = gapc_sim::Budgets {
+        max_latency_ms: s.max_latency_ms,
+        max_l1: s.max_l1.as_deref().map(compile::parse_bytes).transpose()?,
+        max_l2: s.max_l2.as_deref().map(compile::parse_bytes).transpose()?,
+        max_l3: s.max_l3.as_deref().map(compile::parse_bytes).transpose()?,
+    };
+    let misses = gapc_sim::check_budgets(r, &budgets);
+    if misses.is_empty() {
+        return Ok(ExitCode::SUCCESS);
+    }
+    eprint!("{}", compile::render_budget_misses(&misses));
+    Ok(ExitCode::from(2))
+}
+
+fn cmd_simulate(dir: PathBuf, sim: SimArgs) -> Result<ExitCode> {
+    let path = dir.join("compile.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "cannot read '{}': is '{}' a directory written by gapc compile?",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let rec: compile::Recorded = serde_json::from_str(&text)
+        .with_context(|| format!("'{}' is not a gapc compile record", path.display()))?;
+    let args = CompileArgs {
+        model: rec.model,
+        target: rec.target,
+        out: dir,
+        dims: rec.dims,
+        engines: rec.engines,
+        l1_usable: rec.l1_usable,
+        l2_usable: rec.l2_usable,
+        l3_bytes: rec.l3_bytes,
+        dump_after: None,
+        sim,
+    };
+    cmd_compile(args)
 }
 
 /// User dims, falling back to the defaults recorded in the model.
