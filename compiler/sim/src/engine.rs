@@ -63,6 +63,8 @@ struct State<'a> {
     trace: Vec<TraceEvent>,
     issue: Vec<u64>,
     record_trace: bool,
+    strict: bool,
+    violations: Vec<SimError>,
 }
 
 fn tracked(kind: BufferKind) -> bool {
@@ -137,6 +139,19 @@ impl<'a> State<'a> {
             });
         }
         Ok(())
+    }
+
+    /// Strict: the violation is the result. Lenient: it is recorded (first 64).
+    fn violation(&mut self, r: Result<(), SimError>) -> Result<(), SimError> {
+        match r {
+            Err(e) if !self.strict => {
+                if self.violations.len() < 64 {
+                    self.violations.push(e);
+                }
+                Ok(())
+            }
+            other => other,
+        }
     }
 
     fn mark_written(&mut self, j: JobId, b: BufferId, r: &Runs, ready: u64) {
@@ -217,7 +232,8 @@ impl<'a> State<'a> {
         let end = start + dur;
         self.free[track] = end;
         let (src, dst) = dma_runs(d);
-        self.check_read(j, d.src.buffer, &src, start)?;
+        let r = self.check_read(j, d.src.buffer, &src, start);
+        self.violation(r)?;
         self.mark_written(j, d.dst.buffer, &dst, end);
         let pending = match d.engine {
             DmaEngine::ClusterDma => &mut self.cl_pending,
@@ -251,10 +267,16 @@ impl<'a> State<'a> {
         Ok(())
     }
 
-    fn kernel_reads(&self, j: JobId, k: &gapc_program::Kernel, at: u64) -> Result<(), SimError> {
+    fn kernel_reads(
+        &mut self,
+        j: JobId,
+        k: &gapc_program::Kernel,
+        at: u64,
+    ) -> Result<(), SimError> {
         for o in &k.operands {
             if matches!(o.access, Access::Read | Access::ReadWrite) {
-                self.check_read(j, o.addr.buffer, &operand_runs(o), at)?;
+                let r = self.check_read(j, o.addr.buffer, &operand_runs(o), at);
+                self.violation(r)?;
             }
         }
         Ok(())
@@ -570,6 +592,8 @@ pub fn simulate(p: &Program, t: &Target, opts: &SimOptions) -> Result<SimReport,
         trace: Vec::new(),
         issue: Vec::with_capacity(p.jobs.len()),
         record_trace: opts.trace,
+        strict: opts.strict,
+        violations: Vec::new(),
     };
     st.run()?;
     let total = st.free.iter().copied().fold(st.ctl, u64::max);
@@ -823,6 +847,7 @@ fn build_report(p: &Program, t: &Target, opts: &SimOptions, st: State, total: u6
         blocks,
         layers,
         jobs: n as u32,
+        violations: st.violations.iter().map(|e| e.to_string()).collect(),
         tracks: TRACKS.to_vec(),
         trace: st.trace,
     }

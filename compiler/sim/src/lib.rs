@@ -37,6 +37,10 @@ pub struct SimOptions {
     pub blocks: Vec<(String, String)>,
     /// Record trace events (for [`chrome_trace`]).
     pub trace: bool,
+    /// Dynamic-check violations are errors (default). When false they are
+    /// collected in [`SimReport::violations`] and the replay goes on, so that a
+    /// buggy Program can still be timed; static validation is always an error.
+    pub strict: bool,
 }
 
 impl Default for SimOptions {
@@ -44,6 +48,7 @@ impl Default for SimOptions {
         SimOptions {
             blocks: Vec::new(),
             trace: true,
+            strict: true,
         }
     }
 }

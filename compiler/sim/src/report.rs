@@ -152,6 +152,9 @@ pub struct SimReport {
     pub blocks: Vec<BlockReport>,
     pub layers: Vec<LayerReport>,
     pub jobs: u32,
+    /// Dynamic-check violations recorded in lenient mode (`SimOptions::strict`
+    /// false); always empty in strict mode, where the first one is an error.
+    pub violations: Vec<String>,
     /// Track names of the trace, index = `TraceEvent::track`.
     #[serde(skip)]
     pub tracks: Vec<&'static str>,
@@ -202,6 +205,13 @@ pub fn render_markdown(r: &SimReport) -> String {
         o.compute_cycles, o.dma_cycles, o.overlapped_cycles, o.idle_cycles
     );
     let _ = writeln!(s, "| jobs | {} |\n", r.jobs);
+    if !r.violations.is_empty() {
+        let _ = writeln!(s, "## Violations ({})\n", r.violations.len());
+        for v in &r.violations {
+            let _ = writeln!(s, "- {v}");
+        }
+        let _ = writeln!(s);
+    }
 
     let _ = writeln!(s, "## Engine utilisation\n");
     let _ = writeln!(

@@ -618,6 +618,26 @@ fn reading_a_tile_nothing_wrote_is_caught() {
 }
 
 #[test]
+fn lenient_mode_records_violations_and_still_times() {
+    let t = gap9();
+    let mut p = serial_program(1024);
+    if let Job::Dma(d) = &mut p.jobs[JobId::from_u32(0)] {
+        d.bytes = 512;
+        d.src_stride = 512;
+        d.dst_stride = 512;
+    }
+    let o = SimOptions {
+        strict: false,
+        ..SimOptions::default()
+    };
+    let r = simulate(&p, &t, &o).unwrap();
+    assert_eq!(r.violations.len(), 1);
+    assert!(r.violations[0].contains("'tin'"));
+    assert_eq!(r.total_cycles, dma_l2l1(&t, 512) + 938 + 158);
+    assert!(render_markdown(&r).contains("## Violations (1)"));
+}
+
+#[test]
 fn wrong_target_is_refused() {
     let p = serial_program(64);
     let g8 = Target::builtin("gap8").unwrap();
