@@ -82,7 +82,7 @@ fn run(g: &Graph, target: &str, opts: &PlanOptions) -> (SimReport, Option<String
     let md = render_markdown(&r);
     assert!(md.contains("## Blocks"));
     println!(
-        "SIM {:<28} {:<5} cycles {:>12} ms {:>10.2} mJ {:>8.2} mW {:>6.1} | peak L1 {} L2 {} L3 {} | jobs {} layers {} | compute {} dma {} overlap {} | planner {} | sim {:.0} ms (debug)",
+        "SIM {:<28} {:<5} cycles {:>12} ms {:>10.2} mJ {:>8.2} mW {:>6.1} | peak L1 {} L2 {} L3 {} | jobs {} layers {} | compute {} dma {} overlap {} | planner {} | sim {:.0} ms",
         g.name,
         target,
         r.total_cycles,
