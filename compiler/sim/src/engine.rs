@@ -561,7 +561,7 @@ pub fn simulate(p: &Program, t: &Target, opts: &SimOptions) -> Result<SimReport,
     }
     let job_layer = job_layers(p);
     if let Err(errs) = validate_program(p, t) {
-        let first = errs[0].clone();
+        let first = Box::new(errs[0].clone());
         let layer = error_job(&first)
             .and_then(|j| job_layer.get(j.index()).copied().flatten())
             .and_then(|l| p.layers.get(l))

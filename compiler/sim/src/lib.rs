@@ -61,7 +61,7 @@ pub enum SimError {
     #[error("program fails validation ({count} errors); first: {first} (layer '{layer}')")]
     Invalid {
         count: usize,
-        first: ProgramError,
+        first: Box<ProgramError>,
         layer: String,
     },
     #[error("job {job} (layer '{layer}') reads buffer {buffer} '{name}' bytes [{start:#x},{end:#x}) that nothing wrote during its live range")]

@@ -578,12 +578,10 @@ fn planted_overlap_is_an_error_naming_buffers_and_layer() {
     // tout moved onto tin while both are live.
     p.buffers[BufferId::from_u32(3)].offset = 512;
     match simulate(&p, &t, &SimOptions::default()) {
-        Err(SimError::Invalid {
-            first: ProgramError::Overlap { a, b, .. },
-            ..
-        }) => {
-            assert_eq!((a.index(), b.index()), (2, 3));
-        }
+        Err(SimError::Invalid { first, .. }) => match *first {
+            ProgramError::Overlap { a, b, .. } => assert_eq!((a.index(), b.index()), (2, 3)),
+            other => panic!("{other:?}"),
+        },
         other => panic!("{other:?}"),
     }
 }

@@ -114,7 +114,7 @@ fn run(g: &Graph, target: &str, opts: &PlanOptions) -> (SimReport, Option<String
         println!("  engine {:<12} {:>5.1} %", e.engine, 100.0 * e.utilisation);
     }
     let mut top: Vec<_> = r.layers.iter().collect();
-    top.sort_by(|a, b| b.cycles.cmp(&a.cycles));
+    top.sort_by_key(|l| std::cmp::Reverse(l.cycles));
     for l in top.iter().take(8) {
         println!(
             "  top {:<45} {:<22} {:<12} {:>8.2} ms roof {:>8.2} ms {} L3 {:.2} MB",
