@@ -23,6 +23,7 @@
 mod broadcast;
 mod cast;
 mod conv;
+mod custom;
 mod elementwise;
 mod exec;
 mod index;
@@ -150,10 +151,33 @@ pub fn eval_op(op: &Op, inputs: &[Option<&Tensor>]) -> Result<Vec<Tensor>, OpErr
             zero_point,
             to,
         } => one(cast::dequantize(x()?, *scale, *zero_point, *to)),
-        Op::PatchCorr { .. } | Op::BundleAdjust { .. } => Err(OpError(format!(
-            "{} (ai.gapc) is not implemented by the f32 interpreter yet",
-            op.name()
-        ))),
+        Op::PatchCorr { radius } => one(custom::patch_corr(
+            *radius,
+            req(inputs, 0, "gmap")?,
+            req(inputs, 1, "fmap")?,
+            req(inputs, 2, "coords")?,
+            req(inputs, 3, "kk")?,
+            req(inputs, 4, "jj")?,
+        )),
+        Op::BundleAdjust {
+            t0,
+            iterations,
+            lmbda,
+            ep,
+        } => {
+            let ins = custom::BA_INPUTS
+                .iter()
+                .enumerate()
+                .map(|(i, name)| req(inputs, i, name))
+                .collect::<Result<Vec<_>, _>>()?;
+            let params = custom::BaParams {
+                t0: *t0,
+                iterations: *iterations,
+                lmbda: f64::from(*lmbda),
+                ep: f64::from(*ep),
+            };
+            custom::bundle_adjust(&params, &ins)
+        }
     }
 }
 
