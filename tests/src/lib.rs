@@ -120,7 +120,12 @@ pub fn run_model(
     // Manifests record every dim of a configuration, also those (group
     // counts) that no tensor of this graph uses.
     let used = gapc_cli::load::used_dim_names(&g);
-    all_dims.extend(dims.clone().into_iter().filter(|(k, _)| used.contains(k)));
+    // `INPUT[AXIS]` keys bind unnamed dims and are always kept.
+    all_dims.extend(
+        dims.clone()
+            .into_iter()
+            .filter(|(k, _)| used.contains(k) || k.ends_with(']')),
+    );
     let opts = gapc_passes::CanonOptions {
         dims: all_dims,
         layout,

@@ -169,6 +169,7 @@ fn tinydevo_on_gap9_and_gap8() {
 }
 
 #[test]
+#[ignore = "DEVO's update Program has millions of jobs: minutes in the dev profile; run with --release -- --ignored"]
 fn devo_on_gap9() {
     let patch = load("devo_patchifier");
     let upd = load("devo_update");
