@@ -1,0 +1,320 @@
+//! Precision assignment: the default policy, per-node overrides from a TOML
+//! policy file and from `--precision GLOB=TYPE`.
+
+use crate::QuantError;
+use gapc_ir::{BinaryOp, Graph, NodeId, Op, UnaryOp};
+use std::collections::BTreeMap;
+
+/// Arithmetic a node runs with in the quantized graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
+pub enum Prec {
+    Int8,
+    Fp16,
+    Bf16,
+    F32,
+}
+
+impl Prec {
+    pub fn name(self) -> &'static str {
+        match self {
+            Prec::Int8 => "int8",
+            Prec::Fp16 => "fp16",
+            Prec::Bf16 => "bf16",
+            Prec::F32 => "f32",
+        }
+    }
+}
+
+impl std::str::FromStr for Prec {
+    type Err = QuantError;
+    fn from_str(s: &str) -> Result<Prec, QuantError> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "int8" | "i8" => Ok(Prec::Int8),
+            "fp16" | "f16" => Ok(Prec::Fp16),
+            "bf16" => Ok(Prec::Bf16),
+            "f32" | "fp32" => Ok(Prec::F32),
+            _ => Err(QuantError::Options(format!(
+                "precision '{s}' is not one of int8, fp16, bf16, f32"
+            ))),
+        }
+    }
+}
+
+/// One override: nodes whose name matches `glob` run at `prec`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Override {
+    pub glob: String,
+    pub prec: Prec,
+    /// Where it came from, for messages ("--precision", "policy.toml").
+    pub origin: String,
+}
+
+/// Parses `GLOB=TYPE` (`--precision '/gru/*=fp16'`); the last `=` splits.
+pub fn parse_override(s: &str) -> Result<Override, QuantError> {
+    let (glob, ty) = s.rsplit_once('=').ok_or_else(|| {
+        QuantError::Options(format!(
+            "--precision '{s}' is not of the form GLOB=TYPE (for example '/scorer/*=fp16')"
+        ))
+    })?;
+    if glob.is_empty() {
+        return Err(QuantError::Options(format!(
+            "--precision '{s}': empty glob"
+        )));
+    }
+    Ok(Override {
+        glob: glob.to_string(),
+        prec: ty.parse()?,
+        origin: "--precision".into(),
+    })
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PolicyFile {
+    #[serde(default, rename = "override")]
+    overrides: Vec<FileOverride>,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileOverride {
+    nodes: String,
+    precision: String,
+}
+
+/// Parses a policy file:
+/// ```toml
+/// [[override]]
+/// nodes = "/scorer/*"
+/// precision = "fp16"
+/// ```
+/// Overrides apply in file order; a later match wins.
+pub fn parse_policy_toml(text: &str, origin: &str) -> Result<Vec<Override>, QuantError> {
+    let f: PolicyFile = toml::from_str(text)
+        .map_err(|e| QuantError::Options(format!("policy file {origin}: {e}")))?;
+    f.overrides
+        .into_iter()
+        .map(|o| {
+            Ok(Override {
+                glob: o.nodes,
+                prec: o.precision.parse().map_err(|e: QuantError| {
+                    QuantError::Options(format!("policy file {origin}: {e}"))
+                })?,
+                origin: origin.to_string(),
+            })
+        })
+        .collect()
+}
+
+/// `*` matches any run of characters (including `/`), `?` one character.
+pub fn glob_match(glob: &str, name: &str) -> bool {
+    let g: Vec<char> = glob.chars().collect();
+    let n: Vec<char> = name.chars().collect();
+    // Iterative matcher with backtracking to the last star.
+    let (mut gi, mut ni) = (0, 0);
+    let mut star: Option<(usize, usize)> = None;
+    while ni < n.len() {
+        if gi < g.len() && (g[gi] == '?' || g[gi] == n[ni]) {
+            gi += 1;
+            ni += 1;
+        } else if gi < g.len() && g[gi] == '*' {
+            star = Some((gi, ni));
+            gi += 1;
+        } else if let Some((sg, sn)) = star {
+            gi = sg + 1;
+            ni = sn + 1;
+            star = Some((sg, sn + 1));
+        } else {
+            return false;
+        }
+    }
+    g[gi..].iter().all(|&c| c == '*')
+}
+
+/// Can the int8 reference executor (and the int8 kernels) run this op?
+pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
+    let node = g.node(n);
+    match &node.op {
+        Op::Conv(_) | Op::FullyConnected { .. } => true,
+        Op::Binary(BinaryOp::Add) => true,
+        Op::Binary(BinaryOp::Mul | BinaryOp::Div) => {
+            crate::ptq::positive_scalar_const(g, node).is_some()
+        }
+        Op::Unary(UnaryOp::Relu)
+        | Op::MaxPool(_)
+        | Op::AveragePool(_)
+        | Op::GlobalAveragePool { .. }
+        | Op::Concat { .. }
+        | Op::Reshape { .. }
+        | Op::Flatten { .. }
+        | Op::Transpose { .. }
+        | Op::Slice
+        | Op::Squeeze
+        | Op::Unsqueeze
+        | Op::Expand
+        | Op::Gather { .. }
+        | Op::Identity
+        | Op::Dropout => true,
+        Op::Pad { mode } => *mode == gapc_ir::PadMode::Constant,
+        _ => false,
+    }
+}
+
+/// What the default policy says for one op, given whether any of its float
+/// activation inputs is stored as a float type (`None`: all int8 or none).
+fn default_for(g: &Graph, n: NodeId, float_in: Option<Prec>) -> Prec {
+    let node = g.node(n);
+    let follow = |g: &Graph| {
+        if let Some(p) = float_in {
+            p
+        } else if int8_capable(g, n) {
+            Prec::Int8
+        } else {
+            Prec::Fp16
+        }
+    };
+    match &node.op {
+        Op::Conv(_) | Op::FullyConnected { .. } => Prec::Int8,
+        // Gemm/MatMul left after canonicalization multiply two activations.
+        Op::Gemm(_) | Op::MatMul => Prec::Fp16,
+        Op::BundleAdjust { .. } => Prec::Bf16,
+        Op::PatchCorr { .. } => Prec::Fp16,
+        Op::LayerNorm { .. }
+        | Op::InstanceNorm { .. }
+        | Op::BatchNorm { .. }
+        | Op::Softmax { .. }
+        | Op::ScatterElements { .. }
+        | Op::Reduce(_)
+        | Op::Unary(_)
+            if !matches!(node.op, Op::Unary(UnaryOp::Relu)) =>
+        {
+            float_in.filter(|p| *p != Prec::F32).unwrap_or(Prec::Fp16)
+        }
+        _ => follow(g),
+    }
+}
+
+/// The per-node precision table, with the notices the overrides produced.
+#[derive(Clone, Debug, Default)]
+pub struct Assignment {
+    pub node: BTreeMap<NodeId, Prec>,
+    /// Which override decided a node (index into the override list).
+    pub overridden: BTreeMap<NodeId, usize>,
+    pub notices: Vec<String>,
+}
+
+/// Assigns a precision to every live node: overrides first (last match
+/// wins), else the default policy, propagating in topological order
+/// (`follow` ops take the float type of any float input).
+pub fn assign(g: &Graph, overrides: &[Override]) -> Result<Assignment, QuantError> {
+    let mut a = Assignment::default();
+    let mut used = vec![false; overrides.len()];
+    let mut value_prec: BTreeMap<gapc_ir::ValueId, Prec> = BTreeMap::new();
+    for &n in g.order() {
+        let node = g.node(n);
+        let mut float_in: Option<Prec> = None;
+        for v in node.inputs.iter().flatten() {
+            if let Some(&p) = value_prec.get(v) {
+                if p != Prec::Int8 {
+                    float_in = Some(match float_in {
+                        Some(q) if q != p => Prec::Fp16.max(q.min(p)),
+                        _ => p,
+                    });
+                }
+            }
+        }
+        let mut prec = default_for(g, n, float_in);
+        if let Some(i) = overrides
+            .iter()
+            .rposition(|o| glob_match(&o.glob, &node.name))
+        {
+            used[i] = true;
+            // Every earlier match counts as used too (it matched something).
+            for (j, o) in overrides.iter().enumerate().take(i) {
+                if glob_match(&o.glob, &node.name) {
+                    used[j] = true;
+                }
+            }
+            let want = overrides[i].prec;
+            if want == Prec::Int8 && !int8_capable(g, n) {
+                return Err(QuantError::Options(format!(
+                    "{}: {} '{}' asks for int8, but {} has no int8 kernel; help: use fp16 or bf16 for it",
+                    g.describe_node(n),
+                    overrides[i].origin,
+                    overrides[i].glob,
+                    node.op.name()
+                )));
+            }
+            prec = want;
+            a.overridden.insert(n, i);
+        }
+        a.node.insert(n, prec);
+        for &o in &node.outputs {
+            if g.value(o).ty.dtype.is_float() {
+                value_prec.insert(o, prec);
+            }
+        }
+    }
+    for (o, u) in overrides.iter().zip(&used) {
+        if !*u {
+            a.notices.push(format!(
+                "{} '{}={}' matches no node name (names look like '{}')",
+                o.origin,
+                o.glob,
+                o.prec.name(),
+                g.order()
+                    .first()
+                    .map(|&n| g.node(n).name.as_str())
+                    .unwrap_or("")
+            ));
+        }
+    }
+    Ok(a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn globs() {
+        assert!(glob_match("/gru/*", "/gru/gru.1/MatMul"));
+        assert!(glob_match("*MatMul", "/gru/gru.1/MatMul"));
+        assert!(glob_match("/c?/*", "/c1/c1.0/MatMul"));
+        assert!(!glob_match("/c?/*", "/corr/x"));
+        assert!(glob_match("*", ""));
+        assert!(glob_match("a*b*c", "aXXbYYc"));
+        assert!(!glob_match("a*b*c", "aXXbYY"));
+        assert!(glob_match("exact", "exact"));
+        assert!(!glob_match("exact", "exactly"));
+    }
+
+    #[test]
+    fn override_parsing() {
+        let o = parse_override("/scorer/*=fp16").unwrap();
+        assert_eq!((o.glob.as_str(), o.prec), ("/scorer/*", Prec::Fp16));
+        let o = parse_override("a=b=BF16").unwrap();
+        assert_eq!((o.glob.as_str(), o.prec), ("a=b", Prec::Bf16));
+        assert!(parse_override("/scorer/*").is_err());
+        assert!(parse_override("/x=int4").is_err());
+        assert!(parse_override("=fp16").is_err());
+    }
+
+    #[test]
+    fn policy_file_parsing() {
+        let text = "[[override]]\nnodes = \"/gru/*\"\nprecision = \"fp16\"\n\n[[override]]\nnodes = \"/w/*\"\nprecision = \"f32\"\n";
+        let o = parse_policy_toml(text, "p.toml").unwrap();
+        assert_eq!(o.len(), 2);
+        assert_eq!(o[1].prec, Prec::F32);
+        assert!(parse_policy_toml(
+            "[[override]]\nnodes = \"x\"\nprecision = \"int3\"\n",
+            "p.toml"
+        )
+        .is_err());
+        assert!(parse_policy_toml(
+            "[[override]]\nnode = \"x\"\nprecision = \"fp16\"\n",
+            "p.toml"
+        )
+        .is_err());
+    }
+}

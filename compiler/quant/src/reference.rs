@@ -1,0 +1,818 @@
+//! The bit-exact reference executor of a [`QuantizedGraph`]: int8 nodes
+//! exactly as the kernels compute them (`gapc_numerics::int8`/`elementwise`),
+//! fp16/bf16 nodes rounded to storage after every operation, transcendentals
+//! and division by the numerics crate's approximations. Ops it cannot run
+//! exactly are an error naming the node, never a silent f32 fallback.
+//!
+//! Float kernels: elementwise add/sub/mul widen both operands, one f32 op,
+//! round (= `add_f16` …); division is `f(f32(a)·recip_f32(f32(b)))`;
+//! sigmoid/exp/tanh are `sigmoid_f16` …; LayerNorm/InstanceNorm use
+//! `layernorm_f16` per row (per channel for InstanceNorm); softmax uses
+//! `softmax_f16` over the last axis; FC/Conv/MatMul accumulate in f32 in
+//! index order (`dot_f16` order: kh, kw, ci) and round once after the bias;
+//! ScatterElements(add) accumulates with a storage rounding per update in
+//! index order. Data movement, max and comparisons are exact, so they run on
+//! widened values through the f32 interpreter and are narrowed back.
+
+use crate::policy::Prec;
+use crate::ptq::{quantize_f32, NodeQuant, QuantizedGraph, Storage};
+use crate::QuantError;
+use gapc_ir::{
+    BinaryOp, ConvAttrs, DType, Data, EntityRef, Graph, Layout, NodeId, Op, PoolAttrs,
+    ScatterReduction, Tensor, UnaryOp,
+};
+use gapc_numerics::approx::{exp_f32, recip_f32, rsqrt_f32, sigmoid_f32, tanh_f32};
+use gapc_numerics::elementwise::{add_requant, rescale};
+use gapc_numerics::f16;
+use gapc_numerics::float::{
+    bf16_from_f32, bf16_to_f32, dequantize_bf16, dequantize_f16, f16_from_f32, f16_to_f32,
+};
+use gapc_numerics::int8::requantize;
+use gapc_numerics::kernels::{layernorm_f16, softmax_f16};
+
+type R<T> = Result<T, String>;
+
+/// Runs the quantized graph on f32 inputs (by name). `observe` sees every
+/// node's outputs in their storage type. Outputs are in storage type too
+/// (see [`to_f32`]).
+pub fn run_reference(
+    qg: &QuantizedGraph,
+    inputs: &[(String, Tensor)],
+    observe: &mut dyn FnMut(NodeId, &[Tensor]),
+) -> Result<Vec<(String, Tensor)>, QuantError> {
+    let g = &qg.graph;
+    let mut env: Vec<Option<Tensor>> = vec![None; g.values.len()];
+    for &v in &g.inputs {
+        let val = g.value(v);
+        let (_, t) = inputs.iter().find(|(n, _)| *n == val.name).ok_or_else(|| {
+            QuantError::Input(format!("graph input '{}' was not given", val.name))
+        })?;
+        let dims = val.ty.shape.static_dims().unwrap_or_default();
+        if t.dtype() != val.ty.dtype || t.dims() != dims.as_slice() {
+            return Err(QuantError::Input(format!(
+                "graph input '{}' expects {}, got {}",
+                val.name,
+                val.ty,
+                t.ty()
+            )));
+        }
+        env[v.index()] = Some(t.clone());
+    }
+    // Free intermediates after their last use.
+    let mut last_use = vec![usize::MAX; g.values.len()];
+    for (i, &n) in g.order().iter().enumerate() {
+        for v in g.node(n).inputs.iter().flatten() {
+            last_use[v.index()] = i;
+        }
+    }
+    for &n in g.order() {
+        let node = g.node(n);
+        let mut ins: Vec<Option<&Tensor>> = Vec::with_capacity(node.inputs.len());
+        for inp in &node.inputs {
+            ins.push(match inp {
+                None => None,
+                Some(v) => Some(
+                    env[v.index()]
+                        .as_ref()
+                        .or_else(|| g.const_data(*v))
+                        .ok_or_else(|| QuantError::Node {
+                            node: g.describe_node(n),
+                            message: format!("input '{}' has no value", g.value(*v).name),
+                        })?,
+                ),
+            });
+        }
+        let outs = exec_node(qg, n, &ins).map_err(|message| QuantError::Node {
+            node: g.describe_node(n),
+            message,
+        })?;
+        observe(n, &outs);
+        for (&o, t) in node.outputs.iter().zip(outs) {
+            env[o.index()] = Some(t);
+        }
+        let i = g.order().iter().position(|&m| m == n).unwrap_or(0);
+        for v in node.inputs.iter().flatten() {
+            if last_use[v.index()] == i && !g.outputs.contains(v) && !g.inputs.contains(v) {
+                env[v.index()] = None;
+            }
+        }
+    }
+    g.outputs
+        .iter()
+        .map(|&o| {
+            env[o.index()]
+                .clone()
+                .map(|t| (g.value(o).name.clone(), t))
+                .ok_or_else(|| {
+                    QuantError::Input(format!("output '{}' was not computed", g.value(o).name))
+                })
+        })
+        .collect()
+}
+
+/// A tensor of storage `s` as real f32 values (int8 dequantized exactly in f64).
+pub fn to_f32(t: &Tensor, s: &Storage) -> Option<Vec<f32>> {
+    match (t.data(), s) {
+        (Data::I8(q), Storage::Int8 { scale, zero_point }) => Some(
+            q.iter()
+                .map(|&v| ((i32::from(v) - zero_point) as f64 * *scale as f64) as f32)
+                .collect(),
+        ),
+        (Data::F32(v), _) => Some(v.clone()),
+        (Data::F16(v), _) => Some(v.iter().map(|&h| f16_to_f32(h)).collect()),
+        (Data::BF16(v), _) => Some(v.iter().map(|&h| bf16_to_f32(h)).collect()),
+        _ => None,
+    }
+}
+
+fn i8s(t: &Tensor) -> R<&[i8]> {
+    match t.data() {
+        Data::I8(v) => Ok(v),
+        d => Err(format!("expected an i8 tensor, got {}", d.dtype())),
+    }
+}
+
+fn widen(t: &Tensor) -> R<Tensor> {
+    let v: Vec<f32> = match t.data() {
+        Data::F16(v) => v.iter().map(|&h| f16_to_f32(h)).collect(),
+        Data::BF16(v) => v.iter().map(|&h| bf16_to_f32(h)).collect(),
+        Data::F32(v) => v.clone(),
+        _ => return Ok(t.clone()),
+    };
+    Tensor::from_f32(t.dims().to_vec(), v).map_err(|e| e.to_string())
+}
+
+fn narrow(t: Tensor, p: Prec) -> R<Tensor> {
+    let dims = t.dims().to_vec();
+    let data = match (t.data(), p) {
+        (Data::F32(v), Prec::Fp16) => Data::F16(v.iter().map(|&x| f16_from_f32(x)).collect()),
+        (Data::F32(v), Prec::Bf16) => Data::BF16(v.iter().map(|&x| bf16_from_f32(x)).collect()),
+        _ => return Ok(t),
+    };
+    Tensor::new(dims, data).map_err(|e| e.to_string())
+}
+
+fn round_to(x: f32, p: Prec) -> f32 {
+    match p {
+        Prec::Fp16 => f16_to_f32(f16_from_f32(x)),
+        Prec::Bf16 => bf16_to_f32(bf16_from_f32(x)),
+        _ => x,
+    }
+}
+
+fn interp(op: &Op, ins: &[Option<&Tensor>]) -> R<Vec<Tensor>> {
+    gapc_interp::eval_op(op, ins).map_err(|e| e.0)
+}
+
+fn req<'a>(ins: &[Option<&'a Tensor>], i: usize) -> R<&'a Tensor> {
+    ins.get(i)
+        .copied()
+        .flatten()
+        .ok_or_else(|| format!("input #{i} is missing"))
+}
+
+fn f32s(t: &Tensor) -> R<Vec<f32>> {
+    to_f32(t, &Storage::F32).ok_or_else(|| format!("expected a float tensor, got {}", t.dtype()))
+}
+
+fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<Tensor>> {
+    let g = &qg.graph;
+    let node = g.node(n);
+    let out_storage = |i: usize| -> Storage {
+        node.outputs
+            .get(i)
+            .map(|&o| qg.values[o].clone())
+            .unwrap_or_default()
+    };
+    let out_dims = |i: usize| -> Vec<usize> {
+        node.outputs
+            .get(i)
+            .and_then(|&o| g.value(o).ty.shape.static_dims())
+            .unwrap_or_default()
+    };
+    let prec = qg.prec.get(&n).copied().unwrap_or(Prec::F32);
+    match &qg.nodes[n] {
+        NodeQuant::Quantize {
+            inv_scale,
+            zero_point,
+        } => {
+            let x = f32s(req(ins, 0)?)?;
+            let q: Vec<i8> = x
+                .iter()
+                .map(|&v| quantize_f32(v, *inv_scale, *zero_point) as i8)
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
+        NodeQuant::Dequantize { scale, zero_point } => {
+            let q = i8s(req(ins, 0)?)?;
+            let data = match out_storage(0) {
+                Storage::F16 => Data::F16(
+                    q.iter()
+                        .map(|&v| dequantize_f16(v.into(), *zero_point, *scale))
+                        .collect(),
+                ),
+                Storage::BF16 => Data::BF16(
+                    q.iter()
+                        .map(|&v| dequantize_bf16(v.into(), *zero_point, *scale))
+                        .collect(),
+                ),
+                _ => Data::F32(
+                    q.iter()
+                        .map(|&v| (i32::from(v) - zero_point) as f32 * *scale)
+                        .collect(),
+                ),
+            };
+            Ok(vec![tensor(out_dims(0), data)?])
+        }
+        NodeQuant::Linear {
+            zp_in,
+            bias,
+            requant,
+            ..
+        } => {
+            let x = i8s(req(ins, 0)?)?;
+            let w = i8s(req(ins, 1)?)?;
+            let xd = req(ins, 0)?.dims().to_vec();
+            let acc = match &node.op {
+                Op::Conv(c) => conv_acc(
+                    c,
+                    x,
+                    &xd,
+                    w,
+                    req(ins, 1)?.dims(),
+                    &out_dims(0),
+                    i8::try_from(*zp_in).map_err(|_| "input zero point outside int8")?,
+                    |xs, ws, b| {
+                        xs.iter()
+                            .zip(ws)
+                            .fold(b, |a, (&p, &q)| a.wrapping_add(i32::from(p) * i32::from(q)))
+                    },
+                    bias,
+                )?,
+                _ => fc_acc(x, &xd, w, bias, |xs, ws, b| {
+                    xs.iter()
+                        .zip(ws)
+                        .fold(b, |a, (&p, &q)| a.wrapping_add(i32::from(p) * i32::from(q)))
+                })?,
+            };
+            let c = requant.len();
+            let q: Vec<i8> = acc
+                .iter()
+                .enumerate()
+                .map(|(i, &a)| requantize(a, &requant[i % c]) as i8)
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
+        NodeQuant::Add(p) => {
+            let (a, b) = (req(ins, 0)?, req(ins, 1)?);
+            let (av, bv) = (i8s(a)?, i8s(b)?);
+            let pairs = broadcast(a.dims(), b.dims(), &out_dims(0))?;
+            let q: Vec<i8> = pairs
+                .iter()
+                .map(|&(i, j)| add_requant(av[i].into(), bv[j].into(), p) as i8)
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
+        NodeQuant::Relu { zero_point } => {
+            let x = i8s(req(ins, 0)?)?;
+            let q: Vec<i8> = x
+                .iter()
+                .map(|&v| i32::from(v).max(*zero_point) as i8)
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
+        NodeQuant::AvgPool { zp_in, by_count } => {
+            let x = req(ins, 0)?;
+            let xd = x.dims().to_vec();
+            let od = out_dims(0);
+            let (attrs, global) = match &node.op {
+                Op::AveragePool(p) => (Some(p), false),
+                _ => (None, true),
+            };
+            let q = avgpool_i8(i8s(x)?, &xd, &od, attrs, global, *zp_in, by_count)?;
+            Ok(vec![tensor(od, Data::I8(q))?])
+        }
+        NodeQuant::Concat { zp_in, requant } => {
+            let mut parts = Vec::new();
+            for (i, (z, r)) in zp_in.iter().zip(requant).enumerate() {
+                let t = req(ins, i)?;
+                let v: Vec<f32> = i8s(t)?
+                    .iter()
+                    .map(|&q| rescale(q.into(), *z, r) as f32)
+                    .collect();
+                parts.push(Tensor::from_f32(t.dims().to_vec(), v).map_err(|e| e.to_string())?);
+            }
+            let refs: Vec<Option<&Tensor>> = parts.iter().map(Some).collect();
+            let out = interp(&node.op, &refs)?;
+            let o = out.into_iter().next().ok_or("concat produced nothing")?;
+            Ok(vec![ints_to_i8(&o, 0)?])
+        }
+        NodeQuant::Passthrough => {
+            if matches!(node.op, Op::Binary(BinaryOp::Mul | BinaryOp::Div)) {
+                let slot = crate::ptq::positive_scalar_const(g, node)
+                    .map(|s| s.0)
+                    .unwrap_or(0);
+                return Ok(vec![req(ins, slot)?.clone()]);
+            }
+            // Centered integers through the f32 interpreter (exact: data movement and max only).
+            let (scale, zp) = match node.input(0).map(|v| &qg.values[v]) {
+                Some(Storage::Int8 { scale, zero_point }) => (*scale, *zero_point),
+                _ => return Err("int8 data movement on a value that is not int8".into()),
+            };
+            let mut owned = Vec::new();
+            for (i, t) in ins.iter().enumerate() {
+                owned.push(match t {
+                    None => None,
+                    Some(t) if i == 0 => Some(
+                        Tensor::from_f32(
+                            t.dims().to_vec(),
+                            i8s(t)?
+                                .iter()
+                                .map(|&q| (i32::from(q) - zp) as f32)
+                                .collect(),
+                        )
+                        .map_err(|e| e.to_string())?,
+                    ),
+                    // Pad constant value: real → centered integer.
+                    Some(t) if t.dtype() == DType::F32 => {
+                        let v: Vec<f32> = f32s(t)?
+                            .iter()
+                            .map(|&x| gapc_numerics::float::round_half_even_f32(x / scale) as f32)
+                            .collect();
+                        Some(Tensor::from_f32(t.dims().to_vec(), v).map_err(|e| e.to_string())?)
+                    }
+                    Some(t) => Some((*t).clone()),
+                });
+            }
+            let refs: Vec<Option<&Tensor>> = owned.iter().map(|t| t.as_ref()).collect();
+            let outs = interp(&node.op, &refs)?;
+            outs.into_iter()
+                .take(node.outputs.len())
+                .map(|o| {
+                    if o.dtype() == DType::F32 {
+                        ints_to_i8(&o, zp)
+                    } else {
+                        Ok(o)
+                    }
+                })
+                .collect()
+        }
+        NodeQuant::Float => float_node(g, node, prec, ins, &out_dims(0)),
+    }
+}
+
+fn tensor(dims: Vec<usize>, d: Data) -> R<Tensor> {
+    Tensor::new(dims, d).map_err(|e| e.to_string())
+}
+
+/// Integral f32 values (centered by `-zp`) back to i8.
+fn ints_to_i8(t: &Tensor, zp: i32) -> R<Tensor> {
+    let v = f32s(t)?;
+    let q: Vec<i8> = v
+        .iter()
+        .map(|&x| (x as i32 + zp).clamp(-128, 127) as i8)
+        .collect();
+    tensor(t.dims().to_vec(), Data::I8(q))
+}
+
+/// Index pairs of a numpy broadcast of `a` and `b` to `out`.
+fn broadcast(a: &[usize], b: &[usize], out: &[usize]) -> R<Vec<(usize, usize)>> {
+    let r = out.len();
+    let pad = |d: &[usize]| -> R<Vec<usize>> {
+        if d.len() > r {
+            return Err("broadcast rank mismatch".into());
+        }
+        let mut v = vec![1; r - d.len()];
+        v.extend_from_slice(d);
+        Ok(v)
+    };
+    let (ad, bd) = (pad(a)?, pad(b)?);
+    let strides = |d: &[usize]| {
+        let mut s = vec![0; r];
+        let mut acc = 1;
+        for i in (0..r).rev() {
+            s[i] = if d[i] == 1 { 0 } else { acc };
+            acc *= d[i];
+        }
+        s
+    };
+    let (sa, sb) = (strides(&ad), strides(&bd));
+    let total: usize = out.iter().product();
+    let mut res = Vec::with_capacity(total);
+    let mut idx = vec![0usize; r];
+    for _ in 0..total {
+        let (mut i, mut j) = (0, 0);
+        for k in 0..r {
+            i += idx[k] * sa[k];
+            j += idx[k] * sb[k];
+        }
+        res.push((i, j));
+        for k in (0..r).rev() {
+            idx[k] += 1;
+            if idx[k] < out[k] {
+                break;
+            }
+            idx[k] = 0;
+        }
+    }
+    Ok(res)
+}
+
+/// NHWC conv accumulation (OHWI weights), padding reads `pad`; `dot(xs, ws,
+/// bias)` reduces one output element in (kh, kw, ci) order.
+#[allow(clippy::too_many_arguments)]
+fn conv_acc<T: Copy, A: Copy>(
+    c: &ConvAttrs,
+    x: &[T],
+    xd: &[usize],
+    w: &[T],
+    wd: &[usize],
+    od: &[usize],
+    pad: T,
+    dot: impl Fn(&[T], &[T], A) -> A,
+    bias: &[A],
+) -> R<Vec<A>> {
+    if c.layout != Layout::Nhwc || xd.len() != 4 || wd.len() != 4 || od.len() != 4 {
+        return Err("conv: only NHWC activations with OHWI weights are supported".into());
+    }
+    let (n, h, wi, ci) = (xd[0], xd[1], xd[2], xd[3]);
+    let (oc, kh, kw, cig) = (wd[0], wd[1], wd[2], wd[3]);
+    let (oh, ow) = (od[1], od[2]);
+    let groups = c.group.max(1);
+    if ci != cig * groups || oc % groups != 0 || bias.len() != oc || od[3] != oc {
+        return Err("conv: channel counts do not match the group count".into());
+    }
+    let ocg = oc / groups;
+    let mut out = Vec::with_capacity(n * oh * ow * oc);
+    let mut patch = vec![pad; kh * kw * cig];
+    for b in 0..n {
+        for y in 0..oh {
+            for xo in 0..ow {
+                for o in 0..oc {
+                    let gi = o / ocg;
+                    let mut k = 0;
+                    for ky in 0..kh {
+                        let iy =
+                            (y * c.strides[0] + ky * c.dilations[0]) as isize - c.pads[0] as isize;
+                        for kx in 0..kw {
+                            let ix = (xo * c.strides[1] + kx * c.dilations[1]) as isize
+                                - c.pads[1] as isize;
+                            let inside =
+                                iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < wi;
+                            let base = if inside {
+                                ((b * h + iy as usize) * wi + ix as usize) * ci + gi * cig
+                            } else {
+                                0
+                            };
+                            for cc in 0..cig {
+                                patch[k] = if inside { x[base + cc] } else { pad };
+                                k += 1;
+                            }
+                        }
+                    }
+                    out.push(dot(
+                        &patch,
+                        &w[o * kh * kw * cig..(o + 1) * kh * kw * cig],
+                        bias[o],
+                    ));
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// FC accumulation: x `[.., K]`, w `[N, K]`.
+fn fc_acc<T: Copy, A: Copy>(
+    x: &[T],
+    xd: &[usize],
+    w: &[T],
+    bias: &[A],
+    dot: impl Fn(&[T], &[T], A) -> A,
+) -> R<Vec<A>> {
+    let k = *xd.last().ok_or("fc: input has rank 0")?;
+    let nout = bias.len();
+    if k == 0 || w.len() != nout * k || x.len() % k != 0 {
+        return Err("fc: weight shape does not match the input".into());
+    }
+    let mut out = Vec::with_capacity(x.len() / k * nout);
+    for row in x.chunks_exact(k) {
+        for o in 0..nout {
+            out.push(dot(row, &w[o * k..(o + 1) * k], bias[o]));
+        }
+    }
+    Ok(out)
+}
+
+fn avgpool_i8(
+    x: &[i8],
+    xd: &[usize],
+    od: &[usize],
+    p: Option<&PoolAttrs>,
+    global: bool,
+    zp: i32,
+    by_count: &std::collections::BTreeMap<u32, gapc_numerics::int8::Requant>,
+) -> R<Vec<i8>> {
+    if xd.len() != 4 || od.len() != 4 {
+        return Err("average pool: rank 4 NHWC only".into());
+    }
+    if let Some(p) = p {
+        if p.layout != Layout::Nhwc || p.ceil_mode {
+            return Err("average pool: NHWC without ceil_mode only".into());
+        }
+    }
+    let (n, h, w, c) = (xd[0], xd[1], xd[2], xd[3]);
+    let (k, s, pads, incl) = match p {
+        Some(p) => (p.kernel, p.strides, p.pads, p.count_include_pad),
+        None if global => ([h, w], [1, 1], [0; 4], false),
+        None => return Err("average pool without attributes".into()),
+    };
+    let mut out = Vec::with_capacity(od.iter().product());
+    for b in 0..n {
+        for y in 0..od[1] {
+            for xo in 0..od[2] {
+                for ch in 0..c {
+                    let (mut sum, mut count) = (0i32, 0u32);
+                    for ky in 0..k[0] {
+                        let iy = (y * s[0] + ky) as isize - pads[0] as isize;
+                        for kx in 0..k[1] {
+                            let ix = (xo * s[1] + kx) as isize - pads[1] as isize;
+                            if iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w {
+                                sum = sum.wrapping_add(
+                                    i32::from(
+                                        x[((b * h + iy as usize) * w + ix as usize) * c + ch],
+                                    ) - zp,
+                                );
+                                count += 1;
+                            } else if incl {
+                                count += 1;
+                            }
+                        }
+                    }
+                    let r = by_count
+                        .get(&count)
+                        .ok_or_else(|| format!("no reciprocal for window count {count}"))?;
+                    out.push(requantize(sum, r) as i8);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn float_data(v: Vec<f32>, p: Prec) -> Data {
+    match p {
+        Prec::Fp16 => Data::F16(v.into_iter().map(f16_from_f32).collect()),
+        Prec::Bf16 => Data::BF16(v.into_iter().map(bf16_from_f32).collect()),
+        _ => Data::F32(v),
+    }
+}
+
+fn f16_vec(t: &Tensor) -> R<Vec<f16>> {
+    match t.data() {
+        Data::F16(v) => Ok(v.clone()),
+        d => Err(format!("expected an f16 tensor, got {}", d.dtype())),
+    }
+}
+
+fn float_node(
+    g: &Graph,
+    node: &gapc_ir::Node,
+    p: Prec,
+    ins: &[Option<&Tensor>],
+    od: &[usize],
+) -> R<Vec<Tensor>> {
+    let has_float = ins.iter().flatten().any(|t| t.dtype().is_float());
+    if p == Prec::F32 || !has_float {
+        return interp(&node.op, ins);
+    }
+    let _ = g;
+    let unary = |f: fn(f32) -> f32| -> R<Vec<Tensor>> {
+        let x = f32s(req(ins, 0)?)?;
+        Ok(vec![tensor(
+            od.to_vec(),
+            float_data(x.into_iter().map(f).collect(), p),
+        )?])
+    };
+    match &node.op {
+        Op::Unary(UnaryOp::Sigmoid) => unary(sigmoid_f32),
+        Op::Unary(UnaryOp::Exp) => unary(exp_f32),
+        Op::Unary(UnaryOp::Tanh) => unary(tanh_f32),
+        Op::Unary(UnaryOp::Sqrt) => unary(|x| if x == 0.0 { 0.0 } else { x * rsqrt_f32(x) }),
+        Op::Binary(BinaryOp::Div) => {
+            let a = widen(req(ins, 0)?)?;
+            let b = widen(req(ins, 1)?)?;
+            let r: Vec<f32> = f32s(&b)?.into_iter().map(recip_f32).collect();
+            let r = Tensor::from_f32(b.dims().to_vec(), r).map_err(|e| e.to_string())?;
+            let out = interp(&Op::Binary(BinaryOp::Mul), &[Some(&a), Some(&r)])?;
+            out.into_iter().map(|t| narrow(t, p)).collect()
+        }
+        Op::Binary(BinaryOp::Pow) => Err(format!("Pow has no {} kernel", p.name())),
+        Op::LayerNorm { axis, epsilon } => {
+            if p != Prec::Fp16 {
+                return Err("LayerNorm is defined for fp16 only (layernorm_f16)".into());
+            }
+            let x = req(ins, 0)?;
+            let r = x.rank() as i64;
+            let ax = if *axis < 0 { axis + r } else { *axis };
+            if !(0..r).contains(&ax) {
+                return Err("LayerNorm axis out of range".into());
+            }
+            let row: usize = x.dims()[ax as usize..].iter().product();
+            let gamma = f16_vec(req(ins, 1)?)?;
+            let beta = match ins.get(2).copied().flatten() {
+                Some(b) => f16_vec(b)?,
+                None => vec![f16::ZERO; row],
+            };
+            let xv = f16_vec(x)?;
+            let mut out = Vec::with_capacity(xv.len());
+            for r in xv.chunks(row.max(1)) {
+                out.extend(layernorm_f16(r, &gamma, &beta, *epsilon).map_err(|e| e.to_string())?);
+            }
+            Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+        }
+        Op::InstanceNorm { epsilon, layout } => {
+            if p != Prec::Fp16 || *layout != Layout::Nhwc {
+                return Err(
+                    "InstanceNorm is defined for fp16 NHWC only (layernorm_f16 per channel)".into(),
+                );
+            }
+            let x = req(ins, 0)?;
+            let d = x.dims();
+            if d.len() != 4 {
+                return Err("InstanceNorm: rank 4 only".into());
+            }
+            let (n, hw, c) = (d[0], d[1] * d[2], d[3]);
+            let gamma = f16_vec(req(ins, 1)?)?;
+            let beta = f16_vec(req(ins, 2)?)?;
+            if gamma.len() != c || beta.len() != c {
+                return Err("InstanceNorm: scale/bias length differs from channels".into());
+            }
+            let xv = f16_vec(x)?;
+            let mut out = vec![f16::ZERO; xv.len()];
+            for b in 0..n {
+                for ch in 0..c {
+                    let row: Vec<f16> = (0..hw).map(|i| xv[(b * hw + i) * c + ch]).collect();
+                    let y =
+                        layernorm_f16(&row, &vec![gamma[ch]; hw], &vec![beta[ch]; hw], *epsilon)
+                            .map_err(|e| e.to_string())?;
+                    for (i, v) in y.into_iter().enumerate() {
+                        out[(b * hw + i) * c + ch] = v;
+                    }
+                }
+            }
+            Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+        }
+        Op::Softmax { axis, .. } => {
+            let x = req(ins, 0)?;
+            let r = x.rank() as i64;
+            let ax = if *axis < 0 { axis + r } else { *axis };
+            if p != Prec::Fp16 || ax != r - 1 {
+                return Err(
+                    "Softmax is defined for fp16 over the last axis only (softmax_f16)".into(),
+                );
+            }
+            let row = *x.dims().last().unwrap_or(&1);
+            let xv = f16_vec(x)?;
+            let mut out = Vec::with_capacity(xv.len());
+            for r in xv.chunks(row.max(1)) {
+                out.extend(softmax_f16(r).map_err(|e| e.to_string())?);
+            }
+            Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+        }
+        Op::FullyConnected { activation } | Op::Conv(ConvAttrs { activation, .. }) => {
+            let x = f32s(req(ins, 0)?)?;
+            let w = f32s(req(ins, 1)?)?;
+            let wd = req(ins, 1)?.dims().to_vec();
+            let nout = *wd.first().ok_or("weight rank 0")?;
+            let bias = match ins.get(2).copied().flatten() {
+                Some(b) => f32s(b)?,
+                None => vec![0.0; nout],
+            };
+            let dot = |xs: &[f32], ws: &[f32], b: f32| {
+                let s = xs.iter().zip(ws).fold(0.0f32, |a, (&u, &v)| a + u * v);
+                s + b
+            };
+            let acc = match &node.op {
+                Op::Conv(c) => conv_acc(c, &x, req(ins, 0)?.dims(), &w, &wd, od, 0.0, dot, &bias)?,
+                _ => fc_acc(&x, req(ins, 0)?.dims(), &w, &bias, dot)?,
+            };
+            let relu = *activation == gapc_ir::Activation::Relu;
+            let v = acc
+                .into_iter()
+                .map(|a| if relu && a < 0.0 { 0.0 } else { a })
+                .collect();
+            Ok(vec![tensor(od.to_vec(), float_data(v, p))?])
+        }
+        Op::MatMul => {
+            let a = req(ins, 0)?;
+            let b = req(ins, 1)?;
+            let (ad, bd) = (a.dims(), b.dims());
+            if ad.len() < 2 || bd.len() != 2 {
+                return Err(format!(
+                    "MatMul {ad:?}×{bd:?}: only [.., M, K]×[K, N] has a {} kernel",
+                    p.name()
+                ));
+            }
+            let (k, nn) = (bd[0], bd[1]);
+            if ad[ad.len() - 1] != k {
+                return Err("MatMul inner dims differ".into());
+            }
+            let (av, bv) = (f32s(a)?, f32s(b)?);
+            let mut out = Vec::with_capacity(av.len() / k.max(1) * nn);
+            for row in av.chunks(k.max(1)) {
+                for j in 0..nn {
+                    out.push(
+                        row.iter()
+                            .enumerate()
+                            .fold(0.0f32, |s, (i, &u)| s + u * bv[i * nn + j]),
+                    );
+                }
+            }
+            Ok(vec![tensor(od.to_vec(), float_data(out, p))?])
+        }
+        Op::ScatterElements { axis, reduction }
+            if matches!(reduction, ScatterReduction::Add | ScatterReduction::Mul) =>
+        {
+            let data = req(ins, 0)?;
+            let idx = req(ins, 1)?
+                .data()
+                .to_i64_vec()
+                .ok_or("indices are not integers")?;
+            let upd = f32s(req(ins, 2)?)?;
+            let mut out = f32s(data)?;
+            let d = data.dims();
+            let r = d.len() as i64;
+            let ax = (if *axis < 0 { axis + r } else { *axis }) as usize;
+            let ud = req(ins, 2)?.dims().to_vec();
+            if ax >= d.len() || ud.len() != d.len() || idx.len() != upd.len() {
+                return Err("ScatterElements: shapes do not match".into());
+            }
+            let inner: usize = d[ax + 1..].iter().product();
+            let uinner: usize = ud[ax + 1..].iter().product();
+            for (u, (&i, &val)) in idx.iter().zip(&upd).enumerate() {
+                let outer = u / (uinner * ud[ax]);
+                let pos = u % uinner;
+                let i = if i < 0 { i + d[ax] as i64 } else { i };
+                if i < 0 || i as usize >= d[ax] || pos >= inner {
+                    return Err(format!("ScatterElements: index {i} out of range"));
+                }
+                let dst = (outer * d[ax] + i as usize) * inner + pos;
+                let cur = out[dst];
+                out[dst] = round_to(
+                    if *reduction == ScatterReduction::Add {
+                        cur + val
+                    } else {
+                        cur * val
+                    },
+                    p,
+                );
+            }
+            Ok(vec![tensor(od.to_vec(), float_data(out, p))?])
+        }
+        Op::Binary(BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul)
+        | Op::Unary(UnaryOp::Relu)
+        | Op::MaxPool(_)
+        | Op::Concat { .. }
+        | Op::Reshape { .. }
+        | Op::Flatten { .. }
+        | Op::Transpose { .. }
+        | Op::Slice
+        | Op::Squeeze
+        | Op::Unsqueeze
+        | Op::Gather { .. }
+        | Op::ScatterElements { .. }
+        | Op::Expand
+        | Op::Where
+        | Op::Pad { .. }
+        | Op::Identity
+        | Op::Dropout
+        | Op::Binary(BinaryOp::Equal)
+        | Op::Clip
+        | Op::Cast { .. } => {
+            // One f32 operation on exact widened values, rounded once: the
+            // contract's storage-rounded elementwise op, or exact movement.
+            if let Op::Cast { to } = &node.op {
+                let x = f32s(req(ins, 0)?)?;
+                let tp = match to {
+                    DType::F16 => Prec::Fp16,
+                    DType::BF16 => Prec::Bf16,
+                    _ => Prec::F32,
+                };
+                return Ok(vec![tensor(od.to_vec(), float_data(x, tp))?]);
+            }
+            let wide: Vec<Option<Tensor>> = ins
+                .iter()
+                .map(|t| t.map(widen).transpose())
+                .collect::<R<_>>()?;
+            let refs: Vec<Option<&Tensor>> = wide.iter().map(|t| t.as_ref()).collect();
+            let outs = interp(&node.op, &refs)?;
+            outs.into_iter().map(|t| narrow(t, p)).collect()
+        }
+        other => Err(format!(
+            "{} has no {} kernel in the reference executor",
+            other.name(),
+            p.name()
+        )),
+    }
+}
