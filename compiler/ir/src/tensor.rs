@@ -106,7 +106,9 @@ impl Data {
                 }
             };
         }
-        Some(cut!(F32, F64, F16, BF16, I8, U8, I16, U16, I32, U32, I64, U64, Bool))
+        Some(cut!(
+            F32, F64, F16, BF16, I8, U8, I16, U16, I32, U32, I64, U64, Bool
+        ))
     }
 
     /// A zero-filled buffer of `len` elements of `dtype`.
@@ -299,7 +301,10 @@ mod tests {
     #[test]
     fn sample_takes_one_slice_of_the_first_axis() {
         let t = Tensor::from_i64(vec![3, 2], vec![0, 1, 2, 3, 4, 5]).unwrap();
-        assert_eq!(t.sample(1), Some(Tensor::from_i64(vec![2], vec![2, 3]).unwrap()));
+        assert_eq!(
+            t.sample(1),
+            Some(Tensor::from_i64(vec![2], vec![2, 3]).unwrap())
+        );
         assert_eq!(t.sample(3), None);
         assert_eq!(Tensor::scalar_f32(1.0).sample(0), None);
     }
