@@ -89,3 +89,83 @@ fn help_lists_the_commands() {
         assert!(text.contains(cmd), "--help does not mention {cmd}");
     }
 }
+
+const PATCH: &str = "models/onnx/tinydevo_240x180_patchifier.onnx";
+const OUTPUTS: [&str; 6] = [
+    "report.json",
+    "report.md",
+    "trace.json",
+    "memory_map.json",
+    "program.txt",
+    "compile.json",
+];
+
+#[test]
+fn compile_writes_every_output_and_is_byte_identical_across_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a");
+    let b = dir.path().join("b");
+    for out in [&a, &b] {
+        let o = gapc(&["compile", PATCH, "--target", "gap9", "-o", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    for f in OUTPUTS {
+        let x = std::fs::read(a.join(f)).unwrap();
+        let y = std::fs::read(b.join(f)).unwrap();
+        // compile.json records the output-independent invocation only.
+        assert!(x == y, "{f} differs between two identical compiles");
+    }
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
+    for key in ["target", "frequency_hz", "total_cycles", "latency_ms", "energy_mj"] {
+        assert!(r.get(key).is_some(), "report.json lacks '{key}'");
+    }
+    for level in ["L1", "L2", "L3"] {
+        assert!(r["peak_bytes"][level].as_u64().unwrap() > 0, "no {level} peak");
+    }
+    let layer = &r["layers"][0];
+    for key in ["name", "op", "engine", "cycles", "macs", "l3_bytes"] {
+        assert!(layer.get(key).is_some(), "layer lacks '{key}'");
+    }
+    let trace: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("trace.json")).unwrap()).unwrap();
+    assert!(!trace["traceEvents"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn a_missed_budget_exits_2_with_the_worst_layers() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = gapc(&[
+        "compile",
+        PATCH,
+        "-o",
+        out.to_str().unwrap(),
+        "--max-latency-ms",
+        "1",
+        "--max-l2",
+        "100k",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("budget missed: latency_ms"), "{e}");
+    assert!(e.contains("budget missed: L2"), "{e}");
+    assert!(e.contains("worst layers"), "{e}");
+    // The outputs are still written, and simulate reproduces the verdict.
+    assert!(out.join("report.json").exists());
+    let o = gapc(&["simulate", out.to_str().unwrap(), "--max-latency-ms", "1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = gapc(&["simulate", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_model_that_does_not_fit_names_layer_level_and_shortfall() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let o = gapc(&["compile", PATCH, "-o", out.to_str().unwrap(), "--l3-bytes", "1M"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("does not fit L3") && e.contains("short by"), "{e}");
+    assert!(!out.exists(), "a failed compile left {}", out.display());
+}
