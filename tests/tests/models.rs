@@ -5,10 +5,15 @@ use gapc_ir::Layout;
 use gapc_tests::{compare, npz_sample, read_models, read_npy, run_model};
 use std::collections::BTreeMap;
 
-/// Graph kinds the f32 pipeline runs (the ai.gapc custom-op graphs are
-/// checked separately).
+/// Neural-network graphs (MAC accounting applies to these).
 fn is_network(kind: &str) -> bool {
     kind == "patchifier" || kind == "update"
+}
+
+/// Every graph kind `gapc run` must handle: the networks and the ai.gapc
+/// correlation / bundle-adjustment graphs (goldens from the NumPy reference).
+fn is_runnable(kind: &str) -> bool {
+    is_network(kind) || kind == "corr" || kind == "ba"
 }
 
 #[test]
@@ -17,7 +22,7 @@ fn committed_models_match_onnxruntime_goldens() {
     let mut failures = Vec::new();
     let mut report = Vec::new();
     let mut ran = 0;
-    for (name, m) in models.iter().filter(|(_, m)| is_network(&m.kind)) {
+    for (name, m) in models.iter().filter(|(_, m)| is_runnable(&m.kind)) {
         let Some(test) = &m.test else {
             failures.push(format!("{name}: no test inputs in the manifest"));
             continue;
@@ -54,7 +59,7 @@ fn committed_models_match_onnxruntime_goldens() {
     }
     println!("{}", report.join("\n"));
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    assert!(ran >= 5, "only {ran} models ran");
+    assert!(ran >= 23, "only {ran} models ran");
 }
 
 #[test]
