@@ -14,8 +14,8 @@ fn prod(d: &[usize]) -> u64 {
 }
 
 /// Multiply-accumulates of one node: Conv `N·Cout·Cin/group·kh·kw·Hout·Wout`,
-/// MatMul/Gemm/FullyConnected `M·K·N` with batch dims multiplied in; 0 for
-/// everything else.
+/// MatMul/Gemm/FullyConnected `M·K·N` with batch dims multiplied in,
+/// PatchCorr `edges·9·(2r+2)²·C`; 0 for everything else.
 pub fn node_macs(g: &Graph, n: NodeId) -> u64 {
     let node = g.node(n);
     let out = dims(g, node.outputs.first().copied());
@@ -42,6 +42,14 @@ pub fn node_macs(g: &Graph, n: NodeId) -> u64 {
                 Some(prod(&out) * k as u64)
             }
             Op::FullyConnected { .. } => Some(prod(&out) * *inp(1)?.get(1)? as u64),
+            // The dot products over the 8x8 integer tap window of every patch
+            // pixel (docs/custom-ops.md; what the paper's accounting counts).
+            Op::PatchCorr { radius } => {
+                let edges = *inp(2)?.first()? as u64;
+                let channels = *inp(0)?.get(1)? as u64;
+                let taps = (2 * *radius as u64 + 2).pow(2);
+                Some(edges * 9 * taps * channels)
+            }
             _ => Some(0),
         }
     };
