@@ -16,6 +16,10 @@ pub const NORM_OPS_PER_ELEM: f64 = 6.0;
 pub const ELEMWISE_OPS_PER_ELEM: f64 = 1.0;
 /// Core cycles per element moved by a data-movement kernel (load + store + index math).
 pub const MOVE_CYCLES_PER_ELEM: f64 = 2.0;
+/// Core cycles per element of a storage conversion between int8 and a float
+/// type (scalar: load, int<->float convert, scale multiply, store; plus the
+/// clip on the way to int8).
+pub const CONVERT_CYCLES_PER_ELEM: f64 = 4.0;
 /// Core cycles per element of a gather/scatter (index load, address, load, (reduce), store).
 pub const INDEXED_CYCLES_PER_ELEM: f64 = 4.0;
 /// Software-float cost multiplier when there is no FPU (libgcc soft-float, order of magnitude).
@@ -150,6 +154,9 @@ pub fn kernel_cycles(kind: KernelKind, op: &Op, prec: ExecPrecision, w: &Work, t
         }
         KernelKind::ClusterGatherF16 | KernelKind::ClusterScatterF16 => {
             per_core(w.out_elems as f64 * INDEXED_CYCLES_PER_ELEM, cores) + sync
+        }
+        KernelKind::Convert if matches!(op, Op::Cast { to } if to.is_float()) => {
+            per_core(w.out_elems as f64 * CONVERT_CYCLES_PER_ELEM, cores) + sync
         }
         KernelKind::ClusterDataMove | KernelKind::Convert => {
             per_core(w.out_elems as f64 * MOVE_CYCLES_PER_ELEM, cores) + sync

@@ -1,5 +1,6 @@
 //! Home levels, tile choice, job emission and buffer placement.
 
+use crate::convert::Conversion;
 use crate::cost;
 use crate::memory::{assign_offsets, lower_bound, Item};
 use crate::model::{
@@ -38,6 +39,7 @@ pub fn plan(
     precs: &Precisions,
     t: &Target,
     opts: &PlanOptions,
+    conversions: &BTreeMap<NodeId, Conversion>,
 ) -> Result<Program, PlanError> {
     let budget = Budget {
         l1: check_opt("l1_usable", opts.l1_usable, t.l1_usable_bytes())?,
@@ -58,7 +60,21 @@ pub fn plan(
                 target: t.name.clone(),
             });
         }
-        let pl = place::place(g, n, prec, t, &opts.engine_overrides);
+        let pl = match conversions.get(&n) {
+            Some(c) => place::Placement {
+                engine: Engine::Cluster {
+                    cores: t.cluster.workers,
+                },
+                kernel: Some(KernelKind::Convert),
+                reason: format!(
+                    "storage conversion {:?} -> {:?} for '{}'",
+                    c.from,
+                    c.to,
+                    g.node(c.consumer).name
+                ),
+            },
+            None => place::place(g, n, prec, t, &opts.engine_overrides),
+        };
         if is_alias(&node.op) {
             if let (Some(i), Some(&o)) = (node.input(0), node.outputs.first()) {
                 let r = *root.get(&i).unwrap_or(&i);
@@ -133,6 +149,7 @@ pub fn plan(
             &budget,
             reserve,
             &rootv,
+            conversions,
         ) {
             Ok(p) => return Ok(p),
             Err((e, short)) => {
@@ -219,6 +236,7 @@ fn attempt(
     budget: &Budget,
     reserve: u64,
     rootv: &dyn Fn(ValueId) -> ValueId,
+    conversions: &BTreeMap<NodeId, Conversion>,
 ) -> Result<Program, Failure> {
     use gapc_target::Level;
     let nl = models.len().max(1) as u32;
@@ -231,6 +249,7 @@ fn attempt(
         layers: PrimaryMap::new(),
         home_buf: BTreeMap::new(),
         modeled: 0,
+        conversions,
     };
     // Home buffers.
     for (k, h) in homes {
@@ -316,6 +335,8 @@ struct Emitter<'a> {
     layers: PrimaryMap<LayerId, Layer>,
     home_buf: BTreeMap<HomeKey, BufferId>,
     modeled: u64,
+    /// Planner-inserted conversion nodes (not in the caller's graph).
+    conversions: &'a BTreeMap<NodeId, Conversion>,
 }
 
 fn block_of(name: &str) -> String {
@@ -476,6 +497,7 @@ impl<'a> Emitter<'a> {
         } else {
             mb
         };
+        let scatter = matches!(self.g.node(m.node).op, Op::ScatterElements { .. });
         if m.placement.engine != Engine::Ne16 {
             for i in 0..m.operands.len() {
                 if !matches!(m.operands[i].slicing, Slicing::Stream { .. })
@@ -483,6 +505,13 @@ impl<'a> Emitter<'a> {
                 {
                     res[i].in_l1 = false;
                 }
+            }
+            // A scatter's `data` is loaded into the accumulator's buffer: both
+            // are in L1 or neither is.
+            let oi = m.operands.len() - 1;
+            if scatter && !(res[0].in_l1 && res[oi].in_l1) {
+                res[0].in_l1 = false;
+                res[oi].in_l1 = false;
             }
             // Still too big: the cores read/write the largest streamed tiles in
             // place in L2 (home or staging), paying the L2 access latency.
@@ -671,7 +700,9 @@ impl<'a> Emitter<'a> {
                         o.dtype,
                     ));
                 }
-                if res[i].home == Level::L3 && !(scatter && i == 0) {
+                // Scatter data has its own staging when it is loaded into an
+                // L1 accumulator (its home level may differ from the output's).
+                if res[i].home == Level::L3 && !(scatter && i == 0 && !res[i].in_l1) {
                     s[k] = Some(self.new_buf(
                         format!("{lname}.op{i}.l2stage.{k}"),
                         Level::L2,
@@ -688,7 +719,21 @@ impl<'a> Emitter<'a> {
             // data (input 0) is loaded into the accumulator (the output's buffers).
             let oi = m.operands.len() - 1;
             l1[0] = l1[oi];
-            stage[0] = stage[oi];
+            if !res[oi].in_l1 {
+                // The accumulator lives in L2: only an L3 -> L2 transfer of
+                // data into the output's staging can initialise it.
+                if res[0].home != Level::L3 || res[oi].home != Level::L3 {
+                    return Err(PlanError::Unsupported {
+                        layer: node.name.clone(),
+                        why: format!(
+                            "scatter accumulator does not fit L1 and data/output homes are {:?}/{:?} \
+                             (only an L3-homed pair can be initialised in L2)",
+                            res[0].home, res[oi].home
+                        ),
+                    });
+                }
+                stage[0] = stage[oi];
+            }
         }
         let scratch = match model::scratch_bytes(m, tile) {
             0 => None,
@@ -940,14 +985,20 @@ impl<'a> Emitter<'a> {
         self.modeled += modeled;
         let l1_used = l1_footprint(m, tile, &res, ALIGN);
         let tile_dims = vec![tile.tr, tile.tw, tile.tc];
+        let conversion = self.conversions.contains_key(&m.node);
         self.layers.push(Layer {
             name: node.name.clone(),
-            op: node.op.name().into(),
+            op: if conversion {
+                "Convert".into()
+            } else {
+                node.op.name().into()
+            },
             engine: m.placement.engine,
             kernel: Some(m.kind),
             precision: m.prec,
             block: block_of(&node.name),
-            nodes: vec![m.node],
+            // An inserted conversion implements no node of the caller's graph.
+            nodes: if conversion { vec![] } else { vec![m.node] },
             jobs: (start, end),
             macs: m.work.macs,
             l1_min,
@@ -1236,7 +1287,8 @@ impl<'a> Emitter<'a> {
             engine: m.placement.engine,
             kernel: m.kind,
             ne16_slot: slot,
-            node: m.node,
+            // Node ids refer to the caller's graph: a conversion names its consumer.
+            node: self.conversions.get(&m.node).map_or(m.node, |c| c.consumer),
             layer: lid,
             precision: m.prec,
             geometry,

@@ -2,11 +2,12 @@
 //! buffering), scheduling and static memory planning into a
 //! [`gapc_program::Program`]. See docs/backend.md.
 //!
-//! `plan` runs: precision check → placement per node → tiling model per layer
+//! `plan` runs: storage conversions (convert.rs) → precision check → placement per node → tiling model per layer
 //! → home level per tensor (L2, evicting to L3 what does not fit) → tile
 //! choice per layer (minimal modelled cycles that fits L1) → job emission →
 //! lifetimes → best-fit offsets per level. No printing, no file IO.
 
+mod convert;
 mod cost;
 mod emit;
 mod memory;
@@ -91,5 +92,8 @@ pub fn plan(
     target: &Target,
     opts: &PlanOptions,
 ) -> Result<Program, PlanError> {
-    emit::plan(graph, precisions, target, opts)
+    match convert::insert_conversions(graph, precisions) {
+        Some(c) => emit::plan(&c.graph, &c.precs, target, opts, &c.inserted),
+        None => emit::plan(graph, precisions, target, opts, &Default::default()),
+    }
 }
