@@ -61,7 +61,7 @@ impl Default for QuantOptions {
     fn default() -> Self {
         QuantOptions {
             weight_bits: 8,
-            observer: Observer::Percentile(99.99),
+            observer: Observer::MinMax,
             overrides: Vec::new(),
         }
     }
