@@ -299,8 +299,10 @@ mod tests {
         assert_eq!(st.range(Observer::MinMax), (0.0, 100.0));
         let (_, hi) = st.range(Observer::Percentile(99.9));
         assert!(hi < 1.0, "{hi}");
-        let (_, hi) = st.range(Observer::Mse);
-        assert!(hi < 50.0, "{hi}");
+        // One outlier among 10 001 samples costs less unclipped than clipped:
+        // MSE keeps (close to) the full range, never beyond it.
+        let (lo, hi) = st.range(Observer::Mse);
+        assert!(lo == 0.0 && hi <= 100.0 && hi > 50.0, "{hi}");
     }
 
     #[test]
