@@ -683,7 +683,9 @@ impl<'a> Emitter<'a> {
         let lname = node.name.clone();
         for (i, o) in m.operands.iter().enumerate() {
             let bytes = model::tile_bytes(o, tile);
-            let slots = if matches!(o.slicing, Slicing::Stream { .. }) {
+            // A second slot only when there is a next spatial tile to prefetch
+            // (an untouched buffer would sit in the memory plan at job 0).
+            let slots = if matches!(o.slicing, Slicing::Stream { .. }) && nr * nw > 1 {
                 2
             } else {
                 1

@@ -3,6 +3,7 @@
 
 use crate::types::*;
 use cranelift_entity::EntityRef;
+use gapc_ir::DType;
 use gapc_target::Target;
 use std::collections::BTreeMap;
 
@@ -126,6 +127,25 @@ pub enum ProgramError {
         kernel: &'static str,
         engine: String,
         why: String,
+    },
+    #[error("job {job}: kernel {kernel} operand {role} is {operand:?} but buffer {buffer} '{name}' holds {stored:?}")]
+    OperandDType {
+        job: JobId,
+        kernel: &'static str,
+        role: String,
+        operand: DType,
+        buffer: BufferId,
+        name: String,
+        stored: DType,
+    },
+    #[error("job {job}: kernel {kernel} at {precision} reads/writes operand {role} as {operand:?}; it needs {needed:?} (a Convert layer is missing)")]
+    PrecisionDType {
+        job: JobId,
+        kernel: &'static str,
+        precision: String,
+        role: String,
+        operand: DType,
+        needed: DType,
     },
     #[error("job {job} is still outstanding at the end of the program")]
     PendingAtEnd { job: JobId },
@@ -538,6 +558,7 @@ fn check_jobs(p: &Program, target: &Target, errs: &mut Vec<ProgramError>) {
                         }
                     }
                 }
+                check_dtypes(p, j, k, errs);
                 if k.engine == Engine::Ne16 && !k.kernel.is_ne16()
                     || k.engine != Engine::Ne16 && k.kernel.is_ne16()
                 {
@@ -602,6 +623,49 @@ fn check_jobs(p: &Program, target: &Target, errs: &mut Vec<ProgramError>) {
     }
     for o in pending.values().chain(ne16.values()) {
         errs.push(ProgramError::PendingAtEnd { job: o.job });
+    }
+}
+
+/// Storage types a kernel's precision prescribes (indices and masks are free).
+fn is_activation_storage(d: DType) -> bool {
+    matches!(d, DType::I8 | DType::F16 | DType::BF16 | DType::F32)
+}
+
+/// Every operand's dtype is its buffer's; the data operands of a kernel that
+/// is not a conversion are stored as its precision computes.
+fn check_dtypes(p: &Program, j: JobId, k: &Kernel, errs: &mut Vec<ProgramError>) {
+    let op = p.layers.get(k.layer).map(|l| l.op.as_str()).unwrap_or("");
+    let converts = k.kernel == KernelKind::Convert
+        || matches!(op, "Convert" | "Cast" | "Quantize" | "Dequantize" | "Shape");
+    let needed = k.precision.storage();
+    for o in &k.operands {
+        if o.role == OperandRole::Scratch {
+            continue;
+        }
+        if let Some(b) = p.buffers.get(o.addr.buffer) {
+            if b.dtype != o.dtype {
+                errs.push(ProgramError::OperandDType {
+                    job: j,
+                    kernel: k.kernel.name(),
+                    role: format!("{:?}", o.role),
+                    operand: o.dtype,
+                    buffer: o.addr.buffer,
+                    name: b.name.clone(),
+                    stored: b.dtype,
+                });
+            }
+        }
+        let data = matches!(o.role, OperandRole::Input(_) | OperandRole::Output(_));
+        if data && !converts && is_activation_storage(o.dtype) && o.dtype != needed {
+            errs.push(ProgramError::PrecisionDType {
+                job: j,
+                kernel: k.kernel.name(),
+                precision: k.precision.to_string(),
+                role: format!("{:?}", o.role),
+                operand: o.dtype,
+                needed,
+            });
+        }
     }
 }
 
