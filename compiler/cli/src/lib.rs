@@ -8,4 +8,5 @@ pub mod compile;
 pub mod inspect;
 pub mod load;
 pub mod output;
+pub mod quantize;
 pub mod run;

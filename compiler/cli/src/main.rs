@@ -57,7 +57,16 @@ enum Command {
         /// Print the text IR after this canonicalization pass (or "all").
         #[arg(long, value_name = "PASS")]
         dump_after: Option<String>,
+        /// Run the quantized graph with the bit-exact reference executor
+        /// (needs --calib); outputs are dequantized to f32.
+        #[arg(long)]
+        quantized: bool,
+        #[command(flatten)]
+        quant: gapc_cli::quantize::QuantFlags,
     },
+    /// Calibrate, quantize (int8/fp16/bf16 per node) and report the accuracy cost
+    /// (SQNR per output and per layer, on samples not used for calibration).
+    Quantize(gapc_cli::quantize::QuantizeArgs),
     /// Compile a model for a target: placement, tiling, memory plan, Program,
     /// and a simulated latency/memory/energy report.
     Compile(CompileArgs),
@@ -163,7 +172,13 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
             out,
             layout,
             dump_after,
-        } => cmd_run(model, dims, inputs, out, layout.into(), dump_after),
+            quantized,
+            quant,
+        } => {
+            let quant = quantized.then_some(quant);
+            cmd_run(model, dims, inputs, out, layout.into(), dump_after, quant)
+        }
+        Command::Quantize(a) => gapc_cli::quantize::cmd_quantize(a),
         Command::Compile(args) => cmd_compile(args),
         Command::Simulate { dir, sim } => cmd_simulate(dir, sim),
     }
@@ -424,12 +439,18 @@ fn cmd_run(
     out: PathBuf,
     layout: Layout,
     dump_after: Option<String>,
+    quant: Option<gapc_cli::quantize::QuantFlags>,
 ) -> Result<ExitCode> {
     let inputs = load::read_inputs(&input_flags)?;
-    let g = load_canonical(&model, &dim_flags, layout, &dump_after)?;
-    run::check_input_names(&g, &inputs)?;
-    let outputs = gapc_interp::run(&g, &inputs)
-        .with_context(|| format!("running '{}' failed", model.display()))?;
+    let outputs = match &quant {
+        Some(q) => gapc_cli::quantize::run_quantized(&model, &dim_flags, q, &inputs)?,
+        None => {
+            let g = load_canonical(&model, &dim_flags, layout, &dump_after)?;
+            run::check_input_names(&g, &inputs)?;
+            gapc_interp::run(&g, &inputs)
+                .with_context(|| format!("running '{}' failed", model.display()))?
+        }
+    };
     let mut files = Vec::new();
     for (name, t) in &outputs {
         let bytes = gapc_tensorio::write_npy(t)?;

@@ -14,7 +14,7 @@ pub struct QuantFlags {
     /// Calibration data: FILE.npz (keys = input names, leading axis = sample)
     /// or random:N (N samples of N(0,1) for every float input).
     #[arg(long, value_name = "FILE.npz|random:N")]
-    pub calib: String,
+    pub calib: Option<String>,
     /// Per-node precision override GLOB=TYPE (int8, fp16, bf16, f32); repeatable, later wins.
     #[arg(long = "precision", value_name = "GLOB=TYPE")]
     pub precision: Vec<String>,
@@ -39,7 +39,8 @@ pub struct QuantizeArgs {
     pub dims: Vec<String>,
     #[command(flatten)]
     pub quant: QuantFlags,
-    /// Held-out evaluation data (.npz); default: calibration data of random:N with another seed is not used, so give it.
+    /// Held-out evaluation data (.npz, same layout as --calib). Required with a
+    /// calibration file; with --calib random:N, fresh random samples are used.
     #[arg(long, value_name = "FILE.npz")]
     pub test: Option<PathBuf>,
     /// Write the report here: .json for JSON, anything else markdown.
@@ -156,7 +157,10 @@ pub fn quantize_graph(
         observer,
         overrides,
     };
-    let samples = calib_samples(g, &flags.calib)?;
+    let Some(calib) = &flags.calib else {
+        bail!("--calib FILE.npz|random:N is required to quantize (calibration data sets the activation ranges)");
+    };
+    let samples = calib_samples(g, calib)?;
     let cal = gapc_quant::calibrate(g, &samples, &mut progress("calibrating"))?;
     let assignment = gapc_quant::policy::assign(g, &opts.overrides)?;
     for n in &assignment.notices {
@@ -171,7 +175,12 @@ pub fn cmd_quantize(args: QuantizeArgs) -> Result<ExitCode> {
     let (qg, opts, ncal) = quantize_graph(&g, &args.quant)?;
     let test = match &args.test {
         Some(t) => read_samples(&g, t)?,
-        None if args.quant.calib.starts_with("random:") => {
+        None if args
+            .quant
+            .calib
+            .as_deref()
+            .is_some_and(|c| c.starts_with("random:")) =>
+        {
             // Held-out random samples: a different seed range than calibration.
             gapc_quant::random_samples(&g, ncal + 2)?.split_off(ncal)
         }

@@ -106,7 +106,14 @@ fn compile_writes_every_output_and_is_byte_identical_across_runs() {
     let a = dir.path().join("a");
     let b = dir.path().join("b");
     for out in [&a, &b] {
-        let o = gapc(&["compile", PATCH, "--target", "gap9", "-o", out.to_str().unwrap()]);
+        let o = gapc(&[
+            "compile",
+            PATCH,
+            "--target",
+            "gap9",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     for f in OUTPUTS {
@@ -117,11 +124,20 @@ fn compile_writes_every_output_and_is_byte_identical_across_runs() {
     }
     let r: serde_json::Value =
         serde_json::from_slice(&std::fs::read(a.join("report.json")).unwrap()).unwrap();
-    for key in ["target", "frequency_hz", "total_cycles", "latency_ms", "energy_mj"] {
+    for key in [
+        "target",
+        "frequency_hz",
+        "total_cycles",
+        "latency_ms",
+        "energy_mj",
+    ] {
         assert!(r.get(key).is_some(), "report.json lacks '{key}'");
     }
     for level in ["L1", "L2", "L3"] {
-        assert!(r["peak_bytes"][level].as_u64().unwrap() > 0, "no {level} peak");
+        assert!(
+            r["peak_bytes"][level].as_u64().unwrap() > 0,
+            "no {level} peak"
+        );
     }
     let layer = &r["layers"][0];
     for key in ["name", "op", "engine", "cycles", "macs", "l3_bytes"] {
@@ -163,9 +179,57 @@ fn a_missed_budget_exits_2_with_the_worst_layers() {
 fn a_model_that_does_not_fit_names_layer_level_and_shortfall() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
-    let o = gapc(&["compile", PATCH, "-o", out.to_str().unwrap(), "--l3-bytes", "1M"]);
+    let o = gapc(&[
+        "compile",
+        PATCH,
+        "-o",
+        out.to_str().unwrap(),
+        "--l3-bytes",
+        "1M",
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let e = stderr(&o);
-    assert!(e.contains("does not fit L3") && e.contains("short by"), "{e}");
+    assert!(
+        e.contains("does not fit L3") && e.contains("short by"),
+        "{e}"
+    );
     assert!(!out.exists(), "a failed compile left {}", out.display());
+}
+
+#[test]
+fn quantize_reports_sqnr_and_run_quantized_needs_calibration() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("q.json");
+    let model = "models/thirdparty/tf2onnx_mlp/model.onnx";
+    let o = gapc(&[
+        "quantize",
+        model,
+        "--calib",
+        "random:4",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("SQNR"), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert!(!r["outputs"].as_array().unwrap().is_empty());
+
+    let case = repo().join("models/ops/cases/conv_3x3_pad1_bias");
+    let arg = format!("x={}", case.join("in.x.npy").display());
+    let out = dir.path().join("o");
+    let o = gapc(&["run", CONV, "--input", &arg, "--out", out.to_str().unwrap(), "--quantized"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--calib"), "{}", stderr(&o));
+    let o = gapc(&[
+        "run",
+        CONV,
+        "--input",
+        &arg,
+        "--out",
+        out.to_str().unwrap(),
+        "--quantized",
+        "--calib",
+        "random:3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
 }
