@@ -1,1 +1,119 @@
-//! (in progress)
+//! The C emitter: renders a planned [`Program`] into the files of `OUT/c/`
+//! (see `docs/codegen.md`). Rust code here only prepares a serializable
+//! context ([`context`]); every byte of C comes from the tera templates in
+//! `templates/c/`, embedded at build time and overridable by a directory.
+//!
+//! The emitted `network.c` has one statement per Program job, in job order,
+//! each preceded by a job-log call (`job <index> <kind>`), so the host build's
+//! log can be compared line by line with the Program.
+
+mod context;
+mod kernels;
+mod names;
+mod render;
+mod weights;
+
+use gapc_ir::Graph;
+use gapc_program::Program;
+use std::path::PathBuf;
+
+pub use context::MAX_OPERAND_RANK;
+pub use kernels::{mapped_kernels, MappedKernel};
+
+/// How constant data reaches the device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightsMode {
+    /// `weights.c`: one `const uint8_t` blob compiled into the image.
+    CArrays,
+    /// `weights.bin` plus a loader: `<net>_init(blob, bytes)` copies it into place.
+    Binary,
+}
+
+/// What to do with a Weights buffer whose bytes the emitter cannot produce
+/// from the Program and the Graph (packed NE16 weights, int8 weights and
+/// requantization parameters: the quantizer's output).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UnknownWeights {
+    /// Fail with [`CodegenError::UnknownWeights`] naming the buffer.
+    Error,
+    /// Fill them with zeros. The emitted schedule is exact (same jobs,
+    /// addresses and sizes); the numbers it computes are not. For testing the
+    /// schedule before quantization lands.
+    Zero,
+}
+
+#[derive(Clone, Debug)]
+pub struct EmitOptions {
+    /// C identifier prefix of the API (`<net>_init`, `<net>_run`, `<net>_free`).
+    pub net_name: String,
+    pub weights: WeightsMode,
+    pub unknown_weights: UnknownWeights,
+    /// Read templates from this directory instead of the embedded ones
+    /// (files named like `templates/c/*.tera`; missing files fall back).
+    pub template_dir: Option<PathBuf>,
+}
+
+impl EmitOptions {
+    pub fn new(net_name: &str, weights: WeightsMode) -> EmitOptions {
+        EmitOptions {
+            net_name: net_name.to_string(),
+            weights,
+            unknown_weights: UnknownWeights::Error,
+            template_dir: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CodegenError {
+    #[error(
+        "net name '{0}' is not a C identifier (letters, digits, '_', not starting with a digit)"
+    )]
+    BadNetName(String),
+    #[error(
+        "buffer {buffer} '{name}' ({kind}): cannot produce its bytes: {reason} \
+         (help: quantize the model first, or emit with UnknownWeights::Zero for a schedule-only build)"
+    )]
+    UnknownWeights {
+        buffer: String,
+        name: String,
+        kind: String,
+        reason: String,
+    },
+    #[error(
+        "job {job}: {reason} (gapc bug: the planner produced a job the emitter cannot express)"
+    )]
+    UnsupportedJob { job: String, reason: String },
+    #[error("buffer {buffer}: {reason} (gapc bug: invalid Program)")]
+    BadBuffer { buffer: String, reason: String },
+    #[error("template '{name}': {message}")]
+    Template { name: String, message: String },
+    #[error("cannot read template directory '{path}': {message}")]
+    TemplateDir { path: String, message: String },
+}
+
+/// Renders `program` (planned from `graph`) into the files of `OUT/c/`,
+/// as (relative path, contents) pairs in a fixed order. Deterministic.
+pub fn emit_c(
+    program: &Program,
+    graph: &Graph,
+    opts: &EmitOptions,
+) -> Result<Vec<(PathBuf, Vec<u8>)>, CodegenError> {
+    if !names::is_c_identifier(&opts.net_name) {
+        return Err(CodegenError::BadNetName(opts.net_name.clone()));
+    }
+    let blob = weights::build_blob(program, graph, opts.unknown_weights)?;
+    let ctx = context::build(program, graph, opts, &blob)?;
+    let templates = render::Templates::load(opts.template_dir.as_deref())?;
+    let mut files = Vec::new();
+    for (path, template) in render::OUTPUTS {
+        if !render::wanted(path, opts.weights) {
+            continue;
+        }
+        files.push((PathBuf::from(path), templates.render(template, &ctx)?));
+    }
+    if opts.weights == WeightsMode::Binary {
+        files.push((PathBuf::from("weights.bin"), blob.bytes.clone()));
+    }
+    Ok(files)
+}

@@ -1,0 +1,411 @@
+//! The serializable context the templates render: the Program's levels,
+//! buffers, I/O bindings and jobs, with every number precomputed here so the
+//! templates only format.
+
+use crate::kernels::{self, KernelCall};
+use crate::names::{c_string_text, comment_text, unique_identifiers};
+use crate::weights::Blob;
+use crate::{CodegenError, EmitOptions, WeightsMode};
+use gapc_ir::Graph;
+use gapc_program::{
+    level_name, Direction, DmaEngine, EntityRef, Job, Level, Program, L3_TRANSFER_IDS,
+};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// Largest operand rank the generic copy kernel (`gapc_cg_copy_nd`) takes.
+pub const MAX_OPERAND_RANK: usize = 6;
+/// Cluster DMA command structures (one per transfer id).
+const CLUSTER_DMA_IDS: u32 = 16;
+
+#[derive(Serialize)]
+pub struct Context {
+    pub net: String,
+    pub net_upper: String,
+    pub program_name: String,
+    pub target: String,
+    pub weights_mode: &'static str,
+    pub job_count: usize,
+    pub levels: Vec<LevelCtx>,
+    pub buffers: Vec<BufferCtx>,
+    pub inputs: Vec<IoCtx>,
+    pub outputs: Vec<IoCtx>,
+    pub jobs: Vec<JobCtx>,
+    pub weights: WeightsCtx,
+    pub missing: Vec<MissingCtx>,
+    pub max_channels: u64,
+    pub max_rank: usize,
+    pub cluster_dma_ids: u32,
+    pub l3_ids: u32,
+    pub uses_l3: bool,
+}
+
+#[derive(Serialize)]
+pub struct LevelCtx {
+    pub name: &'static str,
+    /// Bytes the emitted code reserves: the highest buffer end of the level.
+    pub bytes: u64,
+    pub usable: u64,
+}
+
+#[derive(Serialize)]
+pub struct BufferCtx {
+    pub id: String,
+    pub macro_name: String,
+    pub name: String,
+    pub level: &'static str,
+    pub offset: u64,
+    pub bytes: u64,
+    pub kind: String,
+    pub dtype: String,
+    pub live: String,
+}
+
+#[derive(Serialize)]
+pub struct IoCtx {
+    pub name: String,
+    pub ident: String,
+    pub macro_name: String,
+    pub buffer: String,
+    pub level: &'static str,
+    pub offset: u64,
+    pub bytes: u64,
+    pub dtype: String,
+    pub shape: String,
+}
+
+#[derive(Serialize)]
+pub struct JobCtx {
+    pub index: usize,
+    /// The first word of the job's `program.txt` line: dma, wait, kernel, ne16-wait, barrier.
+    pub kind: &'static str,
+    /// The job's program.txt line, for a comment.
+    pub text: String,
+    pub dma: Option<DmaCtx>,
+    pub wait: Option<WaitCtx>,
+    pub ne16_slot: u32,
+    pub kernel: Option<KernelCall>,
+}
+
+#[derive(Serialize)]
+pub struct DmaCtx {
+    /// "cluster" or "l3".
+    pub engine: &'static str,
+    pub transfer: u32,
+    /// "in" or "out" relative to the cluster.
+    pub dir: &'static str,
+    /// Cluster DMA: the L2 (external) and L1 (local) side. L3: the L3 address
+    /// and the L2 side.
+    pub ext_level: &'static str,
+    pub ext_offset: u64,
+    pub loc_level: &'static str,
+    pub loc_offset: u64,
+    pub bytes: u64,
+    pub two_d: bool,
+    pub ext_stride: u64,
+    pub row_bytes: u64,
+}
+
+#[derive(Serialize)]
+pub struct WaitCtx {
+    pub engine: &'static str,
+    pub transfer: u32,
+    /// L3 waits: whether the last request on the id was a write.
+    pub write: bool,
+}
+
+#[derive(Serialize)]
+pub struct WeightsCtx {
+    pub bytes: u64,
+    pub entries: Vec<WeightEntryCtx>,
+    /// CArrays: the blob as lines of 16 hex bytes.
+    pub lines: Vec<String>,
+    pub inexact: usize,
+}
+
+#[derive(Serialize)]
+pub struct WeightEntryCtx {
+    pub buffer: String,
+    pub name: String,
+    pub level: &'static str,
+    pub offset: u64,
+    pub blob_offset: u64,
+    pub bytes: u64,
+    pub exact: bool,
+}
+
+#[derive(Serialize)]
+pub struct MissingCtx {
+    pub func: String,
+    pub kernel: &'static str,
+}
+
+fn bad_job(j: usize, reason: impl Into<String>) -> CodegenError {
+    CodegenError::UnsupportedJob {
+        job: format!("j{j}"),
+        reason: reason.into(),
+    }
+}
+
+pub fn build(
+    p: &Program,
+    g: &Graph,
+    opts: &EmitOptions,
+    blob: &Blob,
+) -> Result<Context, CodegenError> {
+    let mut levels = Vec::new();
+    for lvl in [Level::L1, Level::L2, Level::L3] {
+        let bytes = p
+            .buffers
+            .values()
+            .filter(|b| b.level == lvl)
+            .map(|b| b.end())
+            .max()
+            .unwrap_or(0);
+        if bytes > u32::MAX as u64 {
+            return Err(CodegenError::BadBuffer {
+                buffer: level_name(lvl).into(),
+                reason: format!("level extent {bytes:#x} exceeds 32-bit addresses"),
+            });
+        }
+        levels.push(LevelCtx {
+            name: level_name(lvl),
+            bytes,
+            usable: p.usage(lvl).map(|u| u.usable).unwrap_or(0),
+        });
+    }
+    let buffers: Vec<BufferCtx> = p
+        .buffers
+        .iter()
+        .map(|(id, b)| BufferCtx {
+            id: id.to_string(),
+            macro_name: format!("B{}", id.index()),
+            name: comment_text(&b.name),
+            level: level_name(b.level),
+            offset: b.offset,
+            bytes: b.bytes,
+            kind: format!("{:?}", b.kind),
+            dtype: b.dtype.to_string(),
+            live: format!("{}..{}", b.live.0, b.live.1),
+        })
+        .collect();
+    let io = |list: &[gapc_program::IoBinding], prefix: &str| -> Result<Vec<IoCtx>, CodegenError> {
+        let idents = unique_identifiers(list.iter().map(|b| b.name.as_str()));
+        list.iter()
+            .zip(idents)
+            .map(|(b, ident)| {
+                let buf = p
+                    .buffers
+                    .get(b.buffer)
+                    .ok_or_else(|| CodegenError::BadBuffer {
+                        buffer: b.buffer.to_string(),
+                        reason: format!("I/O '{}' names a missing buffer", b.name),
+                    })?;
+                let bytes = b.shape.iter().product::<u64>() * b.dtype.size_bytes() as u64;
+                if bytes > buf.bytes {
+                    return Err(CodegenError::BadBuffer {
+                        buffer: b.buffer.to_string(),
+                        reason: format!(
+                            "I/O '{}' needs {bytes} bytes, the buffer has {}",
+                            b.name, buf.bytes
+                        ),
+                    });
+                }
+                Ok(IoCtx {
+                    name: comment_text(&b.name),
+                    macro_name: format!("{}_{}", prefix, ident.to_ascii_uppercase()),
+                    ident: format!("{}_{}", prefix.to_ascii_lowercase(), ident),
+                    buffer: b.buffer.to_string(),
+                    level: level_name(buf.level),
+                    offset: buf.offset,
+                    bytes,
+                    dtype: b.dtype.to_string(),
+                    shape: format!("{:?}", b.shape),
+                })
+            })
+            .collect()
+    };
+    let inputs = io(&p.inputs, "IN")?;
+    let outputs = io(&p.outputs, "OUT")?;
+
+    let mut jobs = Vec::new();
+    let mut l3_last_write: BTreeMap<u32, bool> = BTreeMap::new();
+    let mut missing: BTreeMap<String, &'static str> = BTreeMap::new();
+    let mut max_channels = 1;
+    let mut uses_l3 = false;
+    for (id, job) in p.jobs.iter() {
+        let index = id.index();
+        let text = comment_text(&gapc_program::job_line(p, job));
+        let mut j = JobCtx {
+            index,
+            kind: "",
+            text,
+            dma: None,
+            wait: None,
+            ne16_slot: 0,
+            kernel: None,
+        };
+        match job {
+            Job::Dma(d) => {
+                j.kind = "dma";
+                let lvl = |a: gapc_program::Addr| {
+                    p.buffers
+                        .get(a.buffer)
+                        .map(|b| (b.level, b.offset + a.offset))
+                        .ok_or_else(|| bad_job(index, format!("missing buffer {}", a.buffer)))
+                };
+                let (src, dst) = (lvl(d.src)?, lvl(d.dst)?);
+                let (ext, loc, ext_stride, loc_stride) = match d.direction {
+                    Direction::In => (src, dst, d.src_stride, d.dst_stride),
+                    Direction::Out => (dst, src, d.dst_stride, d.src_stride),
+                };
+                let row = d.row_bytes();
+                let (engine, want_ext, want_loc, ids) = match d.engine {
+                    DmaEngine::ClusterDma => ("cluster", Level::L2, Level::L1, CLUSTER_DMA_IDS),
+                    DmaEngine::L3Dma => ("l3", Level::L3, Level::L2, L3_TRANSFER_IDS),
+                };
+                if ext.0 != want_ext || loc.0 != want_loc {
+                    return Err(bad_job(
+                        index,
+                        format!(
+                            "{engine} DMA between {} and {}",
+                            level_name(ext.0),
+                            level_name(loc.0)
+                        ),
+                    ));
+                }
+                if d.transfer.0 >= ids {
+                    return Err(bad_job(
+                        index,
+                        format!("transfer id {} >= {ids}", d.transfer.0),
+                    ));
+                }
+                let two_d = d.rows > 1;
+                if two_d && loc_stride != row {
+                    return Err(bad_job(index, format!(
+                        "2-D transfer strided on the {} side (stride {loc_stride:#x}, rows of {row:#x} bytes): PMSIS strides only the {} side",
+                        level_name(loc.0),
+                        level_name(ext.0)
+                    )));
+                }
+                if d.engine == DmaEngine::L3Dma {
+                    uses_l3 = true;
+                    l3_last_write.insert(d.transfer.0, d.direction == Direction::Out);
+                }
+                j.dma = Some(DmaCtx {
+                    engine,
+                    transfer: d.transfer.0,
+                    dir: if d.direction == Direction::In {
+                        "in"
+                    } else {
+                        "out"
+                    },
+                    ext_level: level_name(ext.0),
+                    ext_offset: ext.1,
+                    loc_level: level_name(loc.0),
+                    loc_offset: loc.1,
+                    bytes: d.bytes,
+                    two_d,
+                    ext_stride,
+                    row_bytes: row,
+                });
+            }
+            Job::DmaWait { engine, transfer } => {
+                j.kind = "wait";
+                let (e, write) = match engine {
+                    DmaEngine::ClusterDma => ("cluster", false),
+                    DmaEngine::L3Dma => (
+                        "l3",
+                        *l3_last_write.get(&transfer.0).ok_or_else(|| {
+                            bad_job(index, format!("wait on l3 t{} never issued", transfer.0))
+                        })?,
+                    ),
+                };
+                j.wait = Some(WaitCtx {
+                    engine: e,
+                    transfer: transfer.0,
+                    write,
+                });
+            }
+            Job::Ne16Wait { slot } => {
+                j.kind = "ne16-wait";
+                j.ne16_slot = *slot;
+            }
+            Job::Barrier => j.kind = "barrier",
+            Job::Kernel(k) => {
+                j.kind = "kernel";
+                let mut call = kernels::plan_call(p, g, k);
+                call.reason = c_string_text(&call.reason);
+                if call.call == "missing" {
+                    missing.insert(call.missing_fn.clone(), k.kernel.name());
+                }
+                max_channels = max_channels.max(call.channels);
+                j.kernel = Some(call);
+            }
+        }
+        jobs.push(j);
+    }
+    let uses_l3 = uses_l3 || p.buffers.values().any(|b| b.level == Level::L3);
+
+    let entries: Vec<WeightEntryCtx> = blob
+        .entries
+        .iter()
+        .map(|e| {
+            let b = &p.buffers[e.buffer];
+            WeightEntryCtx {
+                buffer: e.buffer.to_string(),
+                name: comment_text(&b.name),
+                level: level_name(b.level),
+                offset: b.offset,
+                blob_offset: e.blob_offset,
+                bytes: e.bytes,
+                exact: e.exact,
+            }
+        })
+        .collect();
+    let lines = if opts.weights == WeightsMode::CArrays {
+        blob.bytes
+            .chunks(16)
+            .map(|c| {
+                c.iter()
+                    .map(|b| format!("0x{b:02x},"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+
+    Ok(Context {
+        net: opts.net_name.clone(),
+        net_upper: opts.net_name.to_ascii_uppercase(),
+        program_name: comment_text(&p.name),
+        target: comment_text(&p.target),
+        weights_mode: match opts.weights {
+            WeightsMode::CArrays => "c_arrays",
+            WeightsMode::Binary => "binary",
+        },
+        job_count: p.jobs.len(),
+        levels,
+        buffers,
+        inputs,
+        outputs,
+        jobs,
+        weights: WeightsCtx {
+            bytes: blob.bytes.len() as u64,
+            inexact: entries.iter().filter(|e| !e.exact).count(),
+            entries,
+            lines,
+        },
+        missing: missing
+            .into_iter()
+            .map(|(func, kernel)| MissingCtx { func, kernel })
+            .collect(),
+        max_channels,
+        max_rank: MAX_OPERAND_RANK,
+        cluster_dma_ids: CLUSTER_DMA_IDS,
+        l3_ids: L3_TRANSFER_IDS,
+        uses_l3,
+    })
+}

@@ -1,0 +1,584 @@
+//! How each Program kernel job becomes a call into runtime-c: the runtime
+//! argument struct and its fields (from the job's operands, tile geometry and
+//! the graph node's attributes), or a named stub when the runtime has no
+//! function for it yet. The C spelling lives in `templates/c/network.c.tera`.
+
+use gapc_ir::{DType, Graph, Op};
+use gapc_program::{Access, Kernel, KernelKind, OperandRole, Program};
+use serde::Serialize;
+
+/// Kernels that have a runtime-c function and the op variants they cover
+/// (the rest of the closed [`KernelKind`] set is emitted as stubs).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct MappedKernel {
+    pub kernel: &'static str,
+    pub runtime: &'static str,
+    pub covers: &'static str,
+}
+
+pub fn mapped_kernels() -> &'static [MappedKernel] {
+    &[
+        MappedKernel {
+            kernel: "Ne16Conv3x3",
+            runtime: "gapc_ne16_enqueue (GAPC_NE16_CONV3X3)",
+            covers: "stride 1/2, pads 0/1",
+        },
+        MappedKernel {
+            kernel: "Ne16Depthwise3x3",
+            runtime: "gapc_ne16_enqueue (GAPC_NE16_DW3X3)",
+            covers: "stride 1/2, pads 0/1",
+        },
+        MappedKernel {
+            kernel: "Ne16Conv1x1",
+            runtime: "gapc_ne16_enqueue (GAPC_NE16_CONV1X1)",
+            covers: "stride 1",
+        },
+        MappedKernel {
+            kernel: "Ne16Linear",
+            runtime: "gapc_ne16_enqueue (GAPC_NE16_LINEAR)",
+            covers: "one row",
+        },
+        MappedKernel {
+            kernel: "ClusterConvInt8",
+            runtime: "gapc_conv_i8",
+            covers: "any kernel/stride/dilation/groups",
+        },
+        MappedKernel {
+            kernel: "ClusterDepthwiseInt8",
+            runtime: "gapc_conv_i8",
+            covers: "groups = channels",
+        },
+        MappedKernel {
+            kernel: "ClusterFcInt8",
+            runtime: "gapc_fc_i8",
+            covers: "[m,k] x [n,k]",
+        },
+        MappedKernel {
+            kernel: "ClusterPoolInt8",
+            runtime: "gapc_pool_i8",
+            covers: "MaxPool only",
+        },
+        MappedKernel {
+            kernel: "ClusterSoftmaxF16",
+            runtime: "gapc_softmax_f16_kernel",
+            covers: "last axis, contiguous",
+        },
+        MappedKernel {
+            kernel: "ClusterDataMove",
+            runtime: "gapc_cg_copy_nd (network_support.c)",
+            covers: "Transpose, Reshape/Flatten/Squeeze/Unsqueeze/Identity",
+        },
+    ]
+}
+
+/// One field of a runtime argument struct, rendered by the template:
+/// `ptr` (level/offset/ctype), `int`/`sym` (value), `helper` (a support
+/// function converting the Program's per-channel parameters), `null`.
+#[derive(Serialize)]
+pub struct Field {
+    pub name: &'static str,
+    pub kind: &'static str,
+    pub ctype: &'static str,
+    pub level: &'static str,
+    pub offset: u64,
+    pub value: String,
+    pub count: u64,
+}
+
+fn ptr(name: &'static str, ctype: &'static str, level: &'static str, offset: u64) -> Field {
+    Field {
+        name,
+        kind: "ptr",
+        ctype,
+        level,
+        offset,
+        value: String::new(),
+        count: 0,
+    }
+}
+fn int(name: &'static str, v: u64) -> Field {
+    Field {
+        name,
+        kind: "int",
+        ctype: "",
+        level: "",
+        offset: 0,
+        value: v.to_string(),
+        count: 0,
+    }
+}
+fn sym(name: &'static str, v: &str) -> Field {
+    Field {
+        name,
+        kind: "sym",
+        ctype: "",
+        level: "",
+        offset: 0,
+        value: v.to_string(),
+        count: 0,
+    }
+}
+fn helper(
+    name: &'static str,
+    func: &str,
+    level: &'static str,
+    offset: u64,
+    count: u64,
+    arg: &str,
+) -> Field {
+    Field {
+        name,
+        kind: "helper",
+        ctype: "",
+        level,
+        offset,
+        value: format!("{func}|{arg}"),
+        count,
+    }
+}
+fn array(name: &'static str, values: &[u64]) -> Field {
+    let v: Vec<String> = values.iter().map(|x| x.to_string()).collect();
+    Field {
+        name,
+        kind: "array",
+        ctype: "",
+        level: "",
+        offset: 0,
+        value: v.join(", "),
+        count: 0,
+    }
+}
+
+/// How a kernel job is emitted.
+#[derive(Serialize)]
+pub struct KernelCall {
+    /// "ne16" (enqueue into `slot`), "fork" (team fork of `entry` on `cores`),
+    /// "missing" (stub `missing_fn`), "alias" (a view: nothing to run).
+    pub call: &'static str,
+    pub args_type: &'static str,
+    pub entry: &'static str,
+    pub fields: Vec<Field>,
+    pub slot: u32,
+    pub cores: u32,
+    pub missing_fn: String,
+    pub reason: String,
+    /// Output channels whose parameters the helpers convert.
+    pub channels: u64,
+}
+
+pub fn missing_fn_name(k: KernelKind) -> String {
+    let mut s = String::from("gapc_missing_");
+    for (i, c) in k.name().chars().enumerate() {
+        if c.is_ascii_uppercase() && i > 0 {
+            s.push('_');
+        }
+        s.push(c.to_ascii_lowercase());
+    }
+    s
+}
+
+struct Op_<'a> {
+    level: &'static str,
+    offset: u64,
+    dtype: DType,
+    shape: &'a [u64],
+    strides: &'a [u64],
+}
+
+fn operand<'a>(p: &Program, k: &'a Kernel, role: OperandRole) -> Option<Op_<'a>> {
+    let o = k.operands.iter().find(|o| o.role == role)?;
+    let b = p.buffers.get(o.addr.buffer)?;
+    if b.level == gapc_program::Level::L3 {
+        return None; // kernels address L1/L2 only
+    }
+    Some(Op_ {
+        level: gapc_program::level_name(b.level),
+        offset: b.offset + o.addr.offset,
+        dtype: o.dtype,
+        shape: &o.shape,
+        strides: &o.strides,
+    })
+}
+
+fn i8type(d: DType) -> Option<&'static str> {
+    match d {
+        DType::I8 => Some("GAPC_S8"),
+        DType::U8 => Some("GAPC_U8"),
+        _ => None,
+    }
+}
+
+fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
+    let mut expect = elem;
+    for (n, s) in shape.iter().zip(strides).rev() {
+        if *n > 1 && *s != expect {
+            return false;
+        }
+        expect *= n;
+    }
+    true
+}
+
+/// `[1, h, w, c]` of an NHWC operand.
+fn hwc(o: &Op_) -> Option<(u64, u64, u64)> {
+    match o.shape {
+        [1, h, w, c] if contiguous(o.shape, o.strides, o.dtype.size_bytes() as u64) => {
+            Some((*h, *w, *c))
+        }
+        _ => None,
+    }
+}
+
+/// `[m, k]`: the last dim and the product of the others (contiguous).
+fn rows_cols(o: &Op_) -> Option<(u64, u64)> {
+    let (last, rest) = o.shape.split_last()?;
+    if !contiguous(o.shape, o.strides, o.dtype.size_bytes() as u64) {
+        return None;
+    }
+    Some((rest.iter().product(), *last))
+}
+
+pub fn plan_call(p: &Program, g: &Graph, k: &Kernel) -> KernelCall {
+    let mut call = KernelCall {
+        call: "missing",
+        args_type: "",
+        entry: "",
+        fields: Vec::new(),
+        slot: k.ne16_slot.unwrap_or(0),
+        cores: match k.engine {
+            gapc_program::Engine::Cluster { cores } => cores,
+            _ => 0,
+        },
+        missing_fn: missing_fn_name(k.kernel),
+        reason: String::new(),
+        channels: 0,
+    };
+    if k.engine == gapc_program::Engine::Alias {
+        call.call = "alias";
+        return call;
+    }
+    match map(p, g, k, &mut call) {
+        Ok(()) => {}
+        Err(reason) => {
+            call.call = "missing";
+            call.fields.clear();
+            call.reason = reason;
+        }
+    }
+    call
+}
+
+fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), String> {
+    let op = if g.is_live(k.node) {
+        Some(&g.node(k.node).op)
+    } else {
+        None
+    };
+    let op_name = op.map(|o| o.name()).unwrap_or("?");
+    let need =
+        |role: OperandRole| operand(p, k, role).ok_or_else(|| format!("no {role:?} operand"));
+    match k.kernel {
+        KernelKind::Ne16Conv3x3 | KernelKind::Ne16Depthwise3x3 | KernelKind::Ne16Conv1x1 => {
+            let (x, w, par, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Weights)?,
+                need(OperandRole::Params)?,
+                need(OperandRole::Output(0))?,
+            );
+            let (ih, iw, ic) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
+            let (oh, ow, oc) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
+            let Some(Op::Conv(a)) = op else {
+                return Err(format!("node is {op_name}, not Conv"));
+            };
+            if a.strides[0] != a.strides[1] {
+                return Err("unequal strides".into());
+            }
+            let mode = match k.kernel {
+                KernelKind::Ne16Conv3x3 => "GAPC_NE16_CONV3X3",
+                KernelKind::Ne16Depthwise3x3 => "GAPC_NE16_DW3X3",
+                _ => "GAPC_NE16_CONV1X1",
+            };
+            let out = if y.dtype == DType::U8 {
+                "GAPC_NE16_OUT_U8"
+            } else {
+                "GAPC_NE16_OUT_S8"
+            };
+            let pad = k.geometry.pad;
+            c.call = "ne16";
+            c.args_type = "gapc_ne16_job_t";
+            c.channels = oc;
+            c.fields = vec![
+                sym("mode", mode),
+                ptr("in", "const uint8_t", x.level, x.offset),
+                ptr("w", "const int8_t", w.level, w.offset),
+                helper("norm", "gapc_cg_ne16_norm", par.level, par.offset, oc, out),
+                ptr("out", "void", y.level, y.offset),
+                int("in_h", ih),
+                int("in_w", iw),
+                int("in_c", ic),
+                int("out_h", oh),
+                int("out_w", ow),
+                int("out_c", oc),
+                int("stride", a.strides[0] as u64),
+                int("pad_top", pad[0]),
+                int("pad_left", pad[1]),
+                int("pad_bottom", pad[2]),
+                int("pad_right", pad[3]),
+                int("pad_value", 0),
+            ];
+        }
+        KernelKind::Ne16Linear => {
+            let (x, w, par, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Weights)?,
+                need(OperandRole::Params)?,
+                need(OperandRole::Output(0))?,
+            );
+            let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
+            let (_, n) = rows_cols(&y).ok_or("output is not contiguous")?;
+            if m != 1 {
+                return Err(format!("{m} rows (the NE16 linear job takes one)"));
+            }
+            let out = if y.dtype == DType::U8 {
+                "GAPC_NE16_OUT_U8"
+            } else {
+                "GAPC_NE16_OUT_S8"
+            };
+            c.call = "ne16";
+            c.args_type = "gapc_ne16_job_t";
+            c.channels = n;
+            c.fields = vec![
+                sym("mode", "GAPC_NE16_LINEAR"),
+                ptr("in", "const uint8_t", x.level, x.offset),
+                ptr("w", "const int8_t", w.level, w.offset),
+                helper("norm", "gapc_cg_ne16_norm", par.level, par.offset, n, out),
+                ptr("out", "void", y.level, y.offset),
+                int("in_h", 1),
+                int("in_w", 1),
+                int("in_c", kk),
+                int("out_h", 1),
+                int("out_w", 1),
+                int("out_c", n),
+                int("stride", 1),
+            ];
+        }
+        KernelKind::ClusterConvInt8 | KernelKind::ClusterDepthwiseInt8 => {
+            let (x, w, par, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Weights)?,
+                need(OperandRole::Params)?,
+                need(OperandRole::Output(0))?,
+            );
+            let (ih, iw, ic) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
+            let (oh, ow, oc) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
+            let Some(Op::Conv(a)) = op else {
+                return Err(format!("node is {op_name}, not Conv"));
+            };
+            let (it, ot) = (
+                i8type(x.dtype).ok_or("input is not int8")?,
+                i8type(y.dtype).ok_or("output is not int8")?,
+            );
+            let pad = k.geometry.pad;
+            c.call = "fork";
+            c.args_type = "gapc_conv_i8_args_t";
+            c.entry = "gapc_conv_i8";
+            c.channels = oc;
+            c.fields = vec![
+                ptr("in", "const void", x.level, x.offset),
+                ptr("w", "const int8_t", w.level, w.offset),
+                helper("bias", "gapc_cg_bias", par.level, par.offset, oc, ""),
+                helper("rq", "gapc_cg_requant", par.level, par.offset, oc, ot),
+                ptr("out", "void", y.level, y.offset),
+                int("in_h", ih),
+                int("in_w", iw),
+                int("in_c", ic),
+                int("out_h", oh),
+                int("out_w", ow),
+                int("out_c", oc),
+                int("k_h", a.kernel[0] as u64),
+                int("k_w", a.kernel[1] as u64),
+                int("stride_h", a.strides[0] as u64),
+                int("stride_w", a.strides[1] as u64),
+                int("dil_h", a.dilations[0] as u64),
+                int("dil_w", a.dilations[1] as u64),
+                int("pad_top", pad[0]),
+                int("pad_left", pad[1]),
+                int("groups", a.group as u64),
+                int("pad_value", 0),
+                sym("in_type", it),
+                sym("out_type", ot),
+            ];
+        }
+        KernelKind::ClusterFcInt8 => {
+            let (x, w, par, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Weights)?,
+                need(OperandRole::Params)?,
+                need(OperandRole::Output(0))?,
+            );
+            let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
+            let (_, n) = rows_cols(&y).ok_or("output is not contiguous")?;
+            let (it, ot) = (
+                i8type(x.dtype).ok_or("input is not int8")?,
+                i8type(y.dtype).ok_or("output is not int8")?,
+            );
+            c.call = "fork";
+            c.args_type = "gapc_fc_i8_args_t";
+            c.entry = "gapc_fc_i8";
+            c.channels = n;
+            c.fields = vec![
+                ptr("in", "const void", x.level, x.offset),
+                ptr("w", "const int8_t", w.level, w.offset),
+                helper("bias", "gapc_cg_bias", par.level, par.offset, n, ""),
+                helper("rq", "gapc_cg_requant", par.level, par.offset, n, ot),
+                ptr("out", "void", y.level, y.offset),
+                int("m", m),
+                int("k", kk),
+                int("n", n),
+                sym("in_type", it),
+                sym("out_type", ot),
+            ];
+        }
+        KernelKind::ClusterPoolInt8 => {
+            let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
+            let Some(Op::MaxPool(a)) = op else {
+                return Err(format!(
+                    "{op_name} (only MaxPool has a kernel without requantization parameters)"
+                ));
+            };
+            let (ih, iw, ch) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
+            let (oh, ow, _) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
+            if x.dtype != DType::I8 || y.dtype != DType::I8 {
+                return Err("pool operands are not int8".into());
+            }
+            let pad = k.geometry.pad;
+            c.call = "fork";
+            c.args_type = "gapc_pool_i8_args_t";
+            c.entry = "gapc_pool_i8";
+            c.fields = vec![
+                ptr("in", "const int8_t", x.level, x.offset),
+                ptr("out", "int8_t", y.level, y.offset),
+                int("in_h", ih),
+                int("in_w", iw),
+                int("c", ch),
+                int("out_h", oh),
+                int("out_w", ow),
+                int("k_h", a.kernel[0] as u64),
+                int("k_w", a.kernel[1] as u64),
+                int("stride_h", a.strides[0] as u64),
+                int("stride_w", a.strides[1] as u64),
+                int("pad_top", pad[0]),
+                int("pad_left", pad[1]),
+                sym("kind", "GAPC_POOL_MAX"),
+            ];
+        }
+        KernelKind::ClusterSoftmaxF16 => {
+            let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
+            let (rows, n) = rows_cols(&x).ok_or("input is not contiguous")?;
+            if rows_cols(&y) != Some((rows, n)) || x.dtype != DType::F16 || y.dtype != DType::F16 {
+                return Err("softmax operands are not matching contiguous f16 rows".into());
+            }
+            if let Some(Op::Softmax { axis, .. }) = op {
+                let rank = (x.shape.len()) as i64;
+                let ax = if *axis < 0 { *axis + rank } else { *axis };
+                if ax != rank - 1 {
+                    return Err(format!(
+                        "softmax over axis {axis} (the kernel takes the last)"
+                    ));
+                }
+            }
+            c.call = "fork";
+            c.args_type = "gapc_softmax_f16_args_t";
+            c.entry = "gapc_softmax_f16_kernel";
+            c.fields = vec![
+                ptr("x", "const gapc_f16_t", x.level, x.offset),
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("rows", rows),
+                int("n", n),
+            ];
+        }
+        KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
+        other => {
+            return Err(format!(
+                "{op_name}: runtime-c has no {} kernel yet",
+                other.name()
+            ))
+        }
+    }
+    Ok(())
+}
+
+/// Transposes and same-order copies as one strided N-d copy: for every output
+/// index, read the input at `sum(index[d] * src_strides[d])`.
+fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Result<(), String> {
+    let ins = k
+        .operands
+        .iter()
+        .filter(|o| o.access == Access::Read)
+        .count();
+    if ins != 1 {
+        return Err(format!("data move with {ins} inputs"));
+    }
+    let x = operand(p, k, OperandRole::Input(0)).ok_or("no input operand")?;
+    let y = operand(p, k, OperandRole::Output(0)).ok_or("no output operand")?;
+    if x.dtype.size_bytes() != y.dtype.size_bytes() {
+        return Err("input and output element sizes differ".into());
+    }
+    let elem = x.dtype.size_bytes() as u64;
+    let (shape, src, dst): (Vec<u64>, Vec<u64>, Vec<u64>) = match op {
+        Some(Op::Transpose { perm }) => {
+            let r = x.shape.len();
+            let perm: Vec<usize> = perm.clone().unwrap_or_else(|| (0..r).rev().collect());
+            if perm.len() != r || y.shape.len() != r {
+                return Err("transpose rank mismatch".into());
+            }
+            let mut src = Vec::new();
+            for (d, &pd) in perm.iter().enumerate() {
+                if x.shape.get(pd) != y.shape.get(d) {
+                    return Err("transpose tile shapes do not correspond".into());
+                }
+                src.push(x.strides[pd]);
+            }
+            (y.shape.to_vec(), src, y.strides.to_vec())
+        }
+        Some(
+            Op::Reshape { .. }
+            | Op::Flatten { .. }
+            | Op::Squeeze
+            | Op::Unsqueeze
+            | Op::Identity
+            | Op::Dropout,
+        ) => {
+            let n: u64 = x.shape.iter().product();
+            if n != y.shape.iter().product::<u64>()
+                || !contiguous(x.shape, x.strides, elem)
+                || !contiguous(y.shape, y.strides, elem)
+            {
+                return Err("non-contiguous reshape copy".into());
+            }
+            (vec![n], vec![elem], vec![elem])
+        }
+        Some(other) => return Err(format!("{} data movement", other.name())),
+        None => return Err("data movement of a node not in the graph".into()),
+    };
+    if shape.len() > crate::context::MAX_OPERAND_RANK {
+        return Err(format!(
+            "rank {} > {}",
+            shape.len(),
+            crate::context::MAX_OPERAND_RANK
+        ));
+    }
+    c.call = "fork";
+    c.args_type = "gapc_cg_copy_args_t";
+    c.entry = "gapc_cg_copy_nd";
+    c.fields = vec![
+        ptr("dst", "uint8_t", y.level, y.offset),
+        ptr("src", "const uint8_t", x.level, x.offset),
+        int("rank", shape.len() as u64),
+        int("elem_bytes", elem),
+        array("shape", &shape),
+        array("dst_strides", &dst),
+        array("src_strides", &src),
+    ];
+    Ok(())
+}

@@ -1,0 +1,131 @@
+//! The bytes of every Weights buffer, packed into one blob in buffer order.
+//!
+//! A buffer's bytes are produced only from what the Program and the Graph
+//! state exactly: a graph constant (`Buffer.value`) stored in its own type or
+//! converted to a float type (f32 -> f16/bf16 round to nearest even, as
+//! everywhere in gapc). Anything else — NE16-packed weights, int8 weights of a
+//! float constant, requantization parameters — is the quantizer's output and
+//! is an error (or zeros, when asked for a schedule-only build).
+
+use crate::{CodegenError, UnknownWeights};
+use gapc_ir::{DType, Data, Graph, Tensor};
+use gapc_program::{BufferId, BufferKind, Program};
+
+/// Alignment of each buffer's bytes inside the blob.
+pub const BLOB_ALIGN: u64 = 8;
+
+pub struct BlobEntry {
+    pub buffer: BufferId,
+    pub blob_offset: u64,
+    pub bytes: u64,
+    /// False when the bytes are zeros standing in for unknown data.
+    pub exact: bool,
+}
+
+pub struct Blob {
+    pub bytes: Vec<u8>,
+    pub entries: Vec<BlobEntry>,
+}
+
+pub fn build_blob(p: &Program, g: &Graph, unknown: UnknownWeights) -> Result<Blob, CodegenError> {
+    let mut blob = Blob {
+        bytes: Vec::new(),
+        entries: Vec::new(),
+    };
+    for (id, b) in p.buffers.iter() {
+        if b.kind != BufferKind::Weights {
+            continue;
+        }
+        let data = match constant_bytes(g, b.value, b.dtype) {
+            Ok(d) if d.len() as u64 == b.bytes => Ok(d),
+            Ok(d) => Err(format!(
+                "the constant has {} bytes as {}, the buffer {}",
+                d.len(),
+                b.dtype,
+                b.bytes
+            )),
+            Err(reason) => Err(reason),
+        };
+        let (data, exact) = match (data, unknown) {
+            (Ok(d), _) => (d, true),
+            (Err(_), UnknownWeights::Zero) => (vec![0u8; b.bytes as usize], false),
+            (Err(reason), UnknownWeights::Error) => {
+                return Err(CodegenError::UnknownWeights {
+                    buffer: id.to_string(),
+                    name: b.name.clone(),
+                    kind: format!("{:?} {}", b.kind, b.dtype),
+                    reason,
+                })
+            }
+        };
+        let off = (blob.bytes.len() as u64).div_ceil(BLOB_ALIGN) * BLOB_ALIGN;
+        blob.bytes.resize(off as usize, 0);
+        blob.bytes.extend_from_slice(&data);
+        blob.entries.push(BlobEntry {
+            buffer: id,
+            blob_offset: off,
+            bytes: b.bytes,
+            exact,
+        });
+    }
+    Ok(blob)
+}
+
+/// Little-endian bytes of constant `v` stored as `dtype`.
+fn constant_bytes(g: &Graph, v: Option<gapc_ir::ValueId>, dtype: DType) -> Result<Vec<u8>, String> {
+    let v = v.ok_or_else(|| {
+        "it names no graph value (planner-packed data: weights/parameters from quantization)"
+            .to_string()
+    })?;
+    let t: &Tensor = g
+        .const_data(v)
+        .ok_or_else(|| format!("value {v} is not a constant"))?;
+    let mut o = Vec::new();
+    match (t.data(), dtype) {
+        (Data::F32(x), DType::F32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+        (Data::F32(x), DType::F16) => x
+            .iter()
+            .for_each(|e| o.extend(half::f16::from_f32(*e).to_le_bytes())),
+        (Data::F32(x), DType::BF16) => x
+            .iter()
+            .for_each(|e| o.extend(half::bf16::from_f32(*e).to_le_bytes())),
+        (Data::F16(x), DType::F16) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+        (Data::BF16(x), DType::BF16) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+        (Data::I8(x), DType::I8) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+        (Data::U8(x), DType::U8) => o.extend_from_slice(x),
+        (Data::I32(x), DType::I32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+        (Data::I64(x), DType::I32) => {
+            for e in x {
+                let n = i32::try_from(*e)
+                    .map_err(|_| format!("value {v}: {e} does not fit the int32 storage"))?;
+                o.extend(n.to_le_bytes());
+            }
+        }
+        (d, dt) => {
+            return Err(format!(
+                "value {v} holds {} data and the buffer stores {dt}: a quantized form the \
+                 quantizer supplies",
+                data_name(d)
+            ))
+        }
+    }
+    Ok(o)
+}
+
+fn data_name(d: &Data) -> &'static str {
+    match d {
+        Data::F32(_) => "f32",
+        Data::F64(_) => "f64",
+        Data::F16(_) => "f16",
+        Data::BF16(_) => "bf16",
+        Data::I8(_) => "i8",
+        Data::U8(_) => "u8",
+        Data::I16(_) => "i16",
+        Data::U16(_) => "u16",
+        Data::I32(_) => "i32",
+        Data::U32(_) => "u32",
+        Data::I64(_) => "i64",
+        Data::U64(_) => "u64",
+        Data::Bool(_) => "bool",
+    }
+}

@@ -1,0 +1,317 @@
+//! Emits C for small planned models, builds it with the generated
+//! Makefile.host against runtime-c, runs it with the job log on and checks the
+//! log against the Program job by job. Needs gcc and make (fails, not skips,
+//! without them).
+
+use gapc_codegen::{emit_c, CodegenError, EmitOptions, UnknownWeights, WeightsMode};
+use gapc_ir::Graph;
+use gapc_program::{job_line, EntityRef, Job, Program};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn plan_model(rel: &str, dims: &[(&str, usize)]) -> (Graph, Program) {
+    let bytes = std::fs::read(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
+    let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
+        .unwrap_or_else(|e| panic!("{rel}: {e}"))
+        .graph;
+    let dims: BTreeMap<String, usize> = dims.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    gapc_passes::canonicalize(
+        &mut g,
+        &gapc_passes::CanonOptions {
+            dims,
+            layout: gapc_ir::Layout::Nhwc,
+            verify: true,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_or_else(|e| panic!("{rel}: {e}"));
+    let target = gapc_target::Target::builtin("gap9").unwrap();
+    let prec = gapc_program::Precisions::default_policy_for(&g, &target);
+    let p = gapc_plan::plan(&g, &prec, &target, &gapc_plan::PlanOptions::default())
+        .unwrap_or_else(|e| panic!("{rel}: {e}"));
+    (g, p)
+}
+
+fn schedule_only(net: &str, weights: WeightsMode) -> EmitOptions {
+    EmitOptions {
+        unknown_weights: UnknownWeights::Zero,
+        ..EmitOptions::new(net, weights)
+    }
+}
+
+fn write_files(dir: &Path, files: &[(PathBuf, Vec<u8>)]) {
+    for (p, b) in files {
+        std::fs::write(dir.join(p), b).unwrap();
+    }
+}
+
+fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
+    let (_, b) = files
+        .iter()
+        .find(|(p, _)| p == Path::new(name))
+        .unwrap_or_else(|| panic!("{name} not emitted"));
+    std::str::from_utf8(b).unwrap()
+}
+
+fn tool(name: &str) {
+    let ok = Command::new(name)
+        .arg("--version")
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    assert!(
+        ok,
+        "this test needs `{name}` on PATH to build the emitted C (install gcc and make)"
+    );
+}
+
+/// What the host run logs for each job: `job <i> <kind>` from network.c,
+/// then the runtime's own line for transfers, waits, NE16 waits, barriers.
+fn expected_log(p: &Program) -> (Vec<String>, Vec<String>) {
+    let mut jobs = Vec::new();
+    let mut runtime = Vec::new();
+    for (id, j) in p.jobs.iter() {
+        let line = job_line(p, j);
+        let kind = line.split(' ').next().unwrap().to_string();
+        jobs.push(format!("job {} {kind}", id.index()));
+        match j {
+            // "dma cldma t0 in b0:L2@0x360 -> ..." -> "dma cldma in L2@0x360 -> ..."
+            Job::Dma(_) => runtime.push(
+                line.split(' ')
+                    .filter(|w| !(w.starts_with('t') && w[1..].parse::<u32>().is_ok()))
+                    .map(|w| match w.split_once(':') {
+                        Some((b, rest)) if b.starts_with('b') => rest,
+                        _ => w,
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            ),
+            Job::DmaWait { .. } => runtime.push(line.rsplit_once(' ').unwrap().0.to_string()),
+            Job::Ne16Wait { .. } | Job::Barrier => runtime.push(line),
+            Job::Kernel(_) => {}
+        }
+    }
+    (jobs, runtime)
+}
+
+struct Run {
+    log: String,
+    outputs: Vec<Vec<u8>>,
+    success: bool,
+    stdout: String,
+}
+
+/// Builds and runs the emitted program.
+fn build_and_run(name: &str, p: &Program, g: &Graph, mode: WeightsMode) -> Run {
+    tool("gcc");
+    tool("make");
+    let files = emit_c(p, g, &schedule_only("net", mode)).unwrap();
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("gapc-codegen-{name}-"))
+        .tempdir()
+        .unwrap();
+    write_files(dir.path(), &files);
+    let runtime = repo().join("runtime-c").canonicalize().unwrap();
+    let out = Command::new("make")
+        .arg("-f")
+        .arg("Makefile.host")
+        .arg(format!("GAPC_RUNTIME={}", runtime.display()))
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{name}: make -f Makefile.host failed:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut args: Vec<PathBuf> = Vec::new();
+    if mode == WeightsMode::Binary {
+        args.push(dir.path().join("weights.bin"));
+    }
+    for (i, io) in p.inputs.iter().enumerate() {
+        let bytes = io.shape.iter().product::<u64>() as usize * io.dtype.size_bytes();
+        let data: Vec<u8> = (0..bytes).map(|k| (k * 7 + i * 13) as u8).collect();
+        let path = dir.path().join(format!("in{i}.raw"));
+        std::fs::write(&path, data).unwrap();
+        args.push(path);
+    }
+    let outs: Vec<PathBuf> = (0..p.outputs.len())
+        .map(|i| dir.path().join(format!("out{i}.raw")))
+        .collect();
+    args.extend(outs.iter().cloned());
+    let log = dir.path().join("jobs.log");
+    let run = Command::new(dir.path().join("main_host"))
+        .args(&args)
+        .env("GAPC_JOB_LOG", &log)
+        .output()
+        .unwrap();
+    Run {
+        log: std::fs::read_to_string(&log).unwrap_or_default(),
+        outputs: outs.iter().filter_map(|o| std::fs::read(o).ok()).collect(),
+        success: run.status.success(),
+        stdout: format!(
+            "{}{}",
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr)
+        ),
+    }
+}
+
+/// Checks the log against the Program's first `jobs` jobs.
+fn check_log(name: &str, p: &Program, log: &str, jobs: usize) {
+    let (mut want_jobs, mut want_rt) = expected_log(p);
+    want_jobs.truncate(jobs);
+    let rt_kinds = p
+        .jobs
+        .values()
+        .take(jobs)
+        .filter(|j| !matches!(j, Job::Kernel(_)))
+        .count();
+    want_rt.truncate(rt_kinds);
+    let got_jobs: Vec<&str> = log.lines().filter(|l| l.starts_with("job ")).collect();
+    assert_eq!(
+        got_jobs, want_jobs,
+        "{name}: job sequence differs from the Program"
+    );
+    // Runtime lines: drop the host transfer numbers (" #k"), which the Program does not have.
+    let got_rt: Vec<String> = log
+        .lines()
+        .filter(|l| {
+            ["dma ", "wait ", "ne16-wait ", "barrier"]
+                .iter()
+                .any(|k| l.starts_with(k))
+        })
+        .map(|l| {
+            l.split(' ')
+                .filter(|w| !w.starts_with('#'))
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .collect();
+    assert_eq!(
+        got_rt, want_rt,
+        "{name}: transfers/waits differ from the Program"
+    );
+}
+
+#[test]
+fn conv_host_build_logs_the_program() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    for mode in [WeightsMode::CArrays, WeightsMode::Binary] {
+        let r = build_and_run("conv", &p, &g, mode);
+        assert!(r.success, "conv: main_host failed:\n{}", r.stdout);
+        check_log("conv", &p, &r.log, p.jobs.len());
+        assert_eq!(r.outputs.len(), 1);
+        assert_eq!(r.outputs[0].len(), 6 * 8 * 8);
+    }
+}
+
+#[test]
+fn thirdparty_cnn_host_build_logs_the_program() {
+    let (g, p) = plan_model(
+        "models/thirdparty/tf2onnx_cnn/model.onnx",
+        &[("unk__617", 1)],
+    );
+    // Its int8 -> fp16 Convert before the Softmax needs the dequantization
+    // scale (quantizer output) and is a stub: the run must follow the Program
+    // up to that job and stop there naming the kernel.
+    let files = emit_c(&p, &g, &schedule_only("net", WeightsMode::Binary)).unwrap();
+    let c = file(&files, "network.c");
+    let stub = p
+        .jobs
+        .iter()
+        .find(|(id, _)| c.contains(&format!("gapc_missing_convert({}u,", id.index())))
+        .map(|(id, _)| id.index())
+        .expect("the Convert job is emitted as a stub");
+    assert!(
+        matches!(&p.jobs[gapc_program::JobId::new(stub)], Job::Kernel(k) if k.kernel == gapc_program::KernelKind::Convert)
+    );
+    let r = build_and_run("tf2onnx_cnn", &p, &g, WeightsMode::Binary);
+    assert!(!r.success, "the stub must abort");
+    assert!(
+        r.stdout.contains(&format!("job {stub}: kernel Convert")),
+        "{}",
+        r.stdout
+    );
+    check_log("tf2onnx_cnn", &p, &r.log, stub + 1);
+    assert!(
+        stub > 40,
+        "conv, pool, NE16 conv, FC layers ran first (stub at j{stub})"
+    );
+}
+
+#[test]
+fn conv_headers_snapshot() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    let files = emit_c(&p, &g, &schedule_only("conv", WeightsMode::CArrays)).unwrap();
+    insta::assert_snapshot!("conv_network_h", file(&files, "network.h"));
+    insta::assert_snapshot!("conv_memory_map_h", file(&files, "memory_map.h"));
+}
+
+#[test]
+fn emit_is_deterministic() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    for mode in [WeightsMode::CArrays, WeightsMode::Binary] {
+        let a = emit_c(&p, &g, &schedule_only("conv", mode)).unwrap();
+        let (g2, p2) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+        let b = emit_c(&p2, &g2, &schedule_only("conv", mode)).unwrap();
+        assert_eq!(a, b);
+    }
+}
+
+#[test]
+fn one_statement_per_job_in_order() {
+    let (g, p) = plan_model(
+        "models/thirdparty/tf2onnx_cnn/model.onnx",
+        &[("unk__617", 1)],
+    );
+    let files = emit_c(&p, &g, &schedule_only("cnn", WeightsMode::CArrays)).unwrap();
+    let c = file(&files, "network.c");
+    let logged: Vec<String> = c
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("GAPC_CG_LOG_JOB("))
+        .map(|l| l.split('u').next().unwrap().to_string())
+        .collect();
+    let want: Vec<String> = (0..p.jobs.len()).map(|i| i.to_string()).collect();
+    assert_eq!(logged, want);
+}
+
+#[test]
+fn unknown_weights_are_an_error_naming_the_buffer() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    let err = emit_c(&p, &g, &EmitOptions::new("conv", WeightsMode::Binary)).unwrap_err();
+    match &err {
+        CodegenError::UnknownWeights { name, .. } => assert!(name.contains("Conv_0"), "{err}"),
+        other => panic!("unexpected error {other}"),
+    }
+    assert!(err.to_string().contains("quantize"), "{err}");
+    let bad = emit_c(&p, &g, &schedule_only("1net", WeightsMode::Binary)).unwrap_err();
+    assert!(matches!(bad, CodegenError::BadNetName(_)));
+}
+
+#[test]
+fn template_directory_overrides_one_template() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("memory_map.h.tera"),
+        "/* {{ net }}: {{ buffers | length }} buffers */\n",
+    )
+    .unwrap();
+    let opts = EmitOptions {
+        template_dir: Some(dir.path().to_path_buf()),
+        ..schedule_only("conv", WeightsMode::Binary)
+    };
+    let files = emit_c(&p, &g, &opts).unwrap();
+    assert_eq!(
+        file(&files, "memory_map.h"),
+        format!("/* conv: {} buffers */\n", p.buffers.len())
+    );
+    assert!(file(&files, "network.h").contains("int conv_run("));
+}
