@@ -789,6 +789,9 @@ fn build_report(p: &Program, t: &Target, opts: &SimOptions, st: State, total: u6
             planner_cycles: l.modeled_cycles,
             live_peak,
             energy_mj: energy,
+            l1_min: l.l1_min,
+            l2_min: l.l2_min,
+            placement_reason: l.placement_reason.clone(),
         });
     }
 

@@ -109,6 +109,12 @@ pub struct LayerReport {
     /// Highest bytes live per level during the layer's jobs.
     pub live_peak: PerLevel,
     pub energy_mj: f64,
+    /// Smallest L1 / L2 footprint with which the layer can run at all (bytes),
+    /// from the planner.
+    pub l1_min: u64,
+    pub l2_min: u64,
+    /// Why the planner put the layer on its engine.
+    pub placement_reason: String,
 }
 
 /// A named group of layers.
@@ -293,6 +299,23 @@ pub fn render_markdown(r: &SimReport) -> String {
             kb(l.l3_bytes),
             kb(l.l2l1_bytes),
             l.planner_cycles
+        );
+    }
+
+    let _ = writeln!(s, "\n## Placement and minimum memory per layer\n");
+    let _ = writeln!(
+        s,
+        "| layer | engine | min L1 kB | min L2 kB | why |\n|---|---|---:|---:|---|"
+    );
+    for l in &r.layers {
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} | {} | {} |",
+            l.name,
+            l.engine,
+            kb(l.l1_min),
+            kb(l.l2_min),
+            l.placement_reason.replace('|', "/")
         );
     }
     s
