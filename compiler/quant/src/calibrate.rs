@@ -3,7 +3,10 @@
 //!
 //! Each value keeps its exact min/max and a deterministic strided subsample
 //! (at most [`SAMPLES_PER_TENSOR`] elements per sample), from which the
-//! percentile and MSE-optimal observers pick their clipping range.
+//! percentile and MSE-optimal observers pick their clipping range. The
+//! stride is coprime with every dimension, so a channels-last tensor is
+//! sampled evenly over its channels (a stride of 8 over 96 channels would
+//! only ever see channels 0, 8, 16, ...).
 
 use crate::QuantError;
 use gapc_ir::{Data, Graph, NodeId, Tensor, ValueId};
@@ -69,10 +72,12 @@ pub struct ValueStats {
     /// Strided subsample of finite elements, over all samples.
     pub samples: Vec<f32>,
     pub seen: bool,
+    /// Shape of the observed tensor (for strides that do not alias channels).
+    pub dims: Vec<usize>,
 }
 
 impl ValueStats {
-    fn observe(&mut self, v: &[f32]) {
+    fn observe(&mut self, v: &[f32], dims: &[usize]) {
         let finite = v.iter().copied().filter(|x| x.is_finite());
         let (lo, hi) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), x| {
             (a.min(x), b.max(x))
@@ -88,7 +93,8 @@ impl ValueStats {
             self.max = hi;
             self.seen = true;
         }
-        let step = v.len().div_ceil(SAMPLES_PER_TENSOR).max(1);
+        let step = sample_stride(v.len(), dims);
+        self.dims = dims.to_vec();
         self.samples
             .extend(v.iter().step_by(step).copied().filter(|x| x.is_finite()));
     }
@@ -110,10 +116,33 @@ impl ValueStats {
                     (at(100.0 - p), at(p))
                 }
             }
-            Observer::Mse => mse_range(self.min, self.max, &self.samples),
+            Observer::Mse => mse_range(self.min, self.max, &self.samples, &self.dims),
         };
         (lo.min(0.0), hi.max(0.0))
     }
+}
+
+/// The smallest stride ≥ `len / SAMPLES_PER_TENSOR` sharing no factor with
+/// any dimension: element `i·stride` then cycles through every index of
+/// every axis, instead of aliasing onto a subset of the channels.
+pub fn sample_stride(len: usize, dims: &[usize]) -> usize {
+    coprime_stride(len.div_ceil(SAMPLES_PER_TENSOR), dims)
+}
+
+/// The smallest stride ≥ `min` (and ≥ 1) coprime with every dimension.
+fn coprime_stride(min: usize, dims: &[usize]) -> usize {
+    fn gcd(a: usize, b: usize) -> usize {
+        if b == 0 {
+            a
+        } else {
+            gcd(b, a % b)
+        }
+    }
+    let mut step = min.max(1);
+    while dims.iter().any(|&d| d > 1 && gcd(step, d) != 1) {
+        step += 1;
+    }
+    step
 }
 
 /// Asymmetric 8-bit quantization of `[lo, hi]` (containing 0): scale and zero
@@ -144,12 +173,14 @@ fn quant_mse(xs: &[f32], lo: f32, hi: f32) -> f64 {
 
 /// Coordinate search over shrink factors of each end of `[min, max]`
 /// (upper end first, then lower, each over 60 steps down to 10 %), on at
-/// most 8192 of the kept samples.
-fn mse_range(min: f32, max: f32, all: &[f32]) -> (f32, f32) {
+/// most 8192 of the kept samples. The kept samples are already strided by a
+/// stride coprime with `dims`, so thinning them by another such stride still
+/// visits every channel.
+fn mse_range(min: f32, max: f32, all: &[f32], dims: &[usize]) -> (f32, f32) {
     if all.is_empty() {
         return (min, max);
     }
-    let step = all.len().div_ceil(8192).max(1);
+    let step = coprime_stride(all.len().div_ceil(8192), dims);
     let xs: Vec<f32> = all.iter().step_by(step).copied().collect();
     let (mut lo, mut hi) = (min.min(0.0), max.max(0.0));
     let mut best = quant_mse(&xs, lo, hi);
@@ -213,14 +244,14 @@ pub fn calibrate(
             let name = &g.value(v).name;
             if let Some((_, t)) = sample.iter().find(|(n, _)| n == name) {
                 if let Some(x) = as_f32(t) {
-                    cal.stats.entry(v).or_default().observe(&x);
+                    cal.stats.entry(v).or_default().observe(&x, t.dims());
                 }
             }
         }
         let mut observe = |n: NodeId, outs: &[Tensor]| {
             for (&v, t) in g.node(n).outputs.iter().zip(outs) {
                 if let Some(x) = as_f32(t) {
-                    cal.stats.entry(v).or_default().observe(&x);
+                    cal.stats.entry(v).or_default().observe(&x, t.dims());
                 }
             }
         };
@@ -295,7 +326,8 @@ mod tests {
         let mut st = ValueStats::default();
         let mut v: Vec<f32> = (0..10000).map(|i| (i % 100) as f32 / 100.0).collect();
         v.push(100.0);
-        st.observe(&v);
+        let n = v.len();
+        st.observe(&v, &[n]);
         assert_eq!(st.range(Observer::MinMax), (0.0, 100.0));
         let (_, hi) = st.range(Observer::Percentile(99.9));
         assert!(hi < 1.0, "{hi}");
@@ -303,6 +335,40 @@ mod tests {
         // MSE keeps (close to) the full range, never beyond it.
         let (lo, hi) = st.range(Observer::Mse);
         assert!(lo == 0.0 && hi <= 100.0 && hi > 50.0, "{hi}");
+    }
+
+    /// [1, 45, 60, 96] channels-last (TinyDEVO's imap): one channel in 8 holds
+    /// the large values. A stride of 8 (the old `len / 32768`) saw channels
+    /// 0, 8, 16, ... only, so the percentile range missed them entirely.
+    #[test]
+    fn subsample_covers_every_channel() {
+        let dims = [1, 45, 60, 96];
+        let len: usize = dims.iter().product();
+        let v: Vec<f32> = (0..len)
+            .map(|i| if i % 96 % 8 == 1 { 1.0 } else { 0.1 })
+            .collect();
+        let step = sample_stride(len, &dims);
+        assert!(
+            step >= len.div_ceil(SAMPLES_PER_TENSOR) && step % 2 == 1 && !step.is_multiple_of(3)
+        );
+        let mut st = ValueStats::default();
+        // Four calibration samples: the MSE observer thins their concatenation again.
+        for _ in 0..4 {
+            st.observe(&v, &dims);
+        }
+        let mut per_channel = [0usize; 96];
+        for i in (0..len).step_by(step) {
+            per_channel[i % 96] += 1;
+        }
+        let (lo, hi) = (per_channel.iter().min(), per_channel.iter().max());
+        assert!(
+            lo.zip(hi).is_some_and(|(a, b)| *a > 0 && b - a <= 1),
+            "{per_channel:?}"
+        );
+        assert_eq!(st.range(Observer::Percentile(99.99)), (0.0, 1.0));
+        // Clipping the 1.0s (one element in 8) costs far more than coarse steps.
+        let (lo, hi) = st.range(Observer::Mse);
+        assert!(lo == 0.0 && hi > 0.9, "{hi}");
     }
 
     #[test]

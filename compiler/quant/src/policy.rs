@@ -201,13 +201,20 @@ pub struct Assignment {
     /// Which override decided a node (index into the override list).
     pub overridden: BTreeMap<NodeId, usize>,
     pub notices: Vec<String>,
+    /// The overrides this assignment was built from; `quantize` checks they
+    /// are the options' overrides, so an override cannot silently be lost
+    /// between the options and the assignment.
+    pub overrides: Vec<Override>,
 }
 
 /// Assigns a precision to every live node: overrides first (last match
 /// wins), else the default policy, propagating in topological order
 /// (`follow` ops take the float type of any float input).
 pub fn assign(g: &Graph, overrides: &[Override]) -> Result<Assignment, QuantError> {
-    let mut a = Assignment::default();
+    let mut a = Assignment {
+        overrides: overrides.to_vec(),
+        ..Assignment::default()
+    };
     let mut used = vec![false; overrides.len()];
     let mut value_prec: BTreeMap<gapc_ir::ValueId, Prec> = BTreeMap::new();
     for &n in g.order() {

@@ -225,7 +225,7 @@ impl Builder<'_> {
     }
 
     /// Makes activation input `v` of node `n` int8; returns the int8 value.
-    fn to_int8(&mut self, n: NodeId, v: ValueId) -> Result<ValueId, QuantError> {
+    fn int8_input(&mut self, n: NodeId, v: ValueId) -> Result<ValueId, QuantError> {
         let cur = self.values[v].clone();
         match cur {
             Storage::Int8 { .. } => Ok(v),
@@ -261,7 +261,7 @@ impl Builder<'_> {
     }
 
     /// Makes activation input `v` of node `n` float of precision `p`.
-    fn to_float(&mut self, n: NodeId, v: ValueId, p: Prec) -> Result<ValueId, QuantError> {
+    fn float_input(&mut self, n: NodeId, v: ValueId, p: Prec) -> Result<ValueId, QuantError> {
         let want = Storage::of_float(p);
         let cur = self.values[v].clone();
         if cur == want {
@@ -368,7 +368,7 @@ impl Builder<'_> {
             let nv = if self.g.const_data(v).is_some() {
                 self.const_float(v, p)
             } else {
-                self.to_float(n, v, p)?
+                self.float_input(n, v, p)?
             };
             self.g.node_mut(n).inputs[i] = Some(nv);
         }
@@ -397,7 +397,7 @@ impl Builder<'_> {
         for (i, inp) in node.inputs.iter().enumerate() {
             let Some(v) = *inp else { continue };
             if self.is_activation(v) {
-                let q = self.to_int8(n, v)?;
+                let q = self.int8_input(n, v)?;
                 self.g.node_mut(n).inputs[i] = Some(q);
             } else if !linear
                 && rescale.is_none()
@@ -620,7 +620,7 @@ impl Builder<'_> {
             let wsum: i64 = q.iter().map(|&v| i64::from(v)).sum();
             let acc_scale = sx as f64 * sw as f64;
             let b = (bias_f[c] as f64 / acc_scale).round() - zx as f64 * wsum as f64;
-            if !(b.abs() < 2f64.powi(31)) {
+            if b.is_nan() || b.abs() >= 2f64.powi(31) {
                 return Err(node_err(
                     &self.g,
                     n,
@@ -698,6 +698,14 @@ pub fn quantize(
         return Err(QuantError::Options(format!(
             "--weight-bits {} is outside 2..=8",
             opts.weight_bits
+        )));
+    }
+    if assignment.overrides != opts.overrides {
+        return Err(QuantError::Options(format!(
+            "the precision assignment was built from {} override(s) but the options hold {}; \
+             help: build it with policy::assign(graph, &options.overrides)",
+            assignment.overrides.len(),
+            opts.overrides.len()
         )));
     }
     let mut b = Builder {

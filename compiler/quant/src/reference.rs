@@ -492,7 +492,7 @@ fn fc_acc<T: Copy, A: Copy>(
 ) -> R<Vec<A>> {
     let k = *xd.last().ok_or("fc: input has rank 0")?;
     let nout = bias.len();
-    if k == 0 || w.len() != nout * k || x.len() % k != 0 {
+    if k == 0 || w.len() != nout * k || !x.len().is_multiple_of(k) {
         return Err("fc: weight shape does not match the input".into());
     }
     let mut out = Vec::with_capacity(x.len() / k * nout);

@@ -42,6 +42,7 @@ fn explore_tinydevo() {
             let test = common::samples(&g, t);
             let opts = QuantOptions {
                 observer: *o,
+                overrides: prec_overrides(),
                 ..Default::default()
             };
             let cal = gapc_quant::calibrate(&gc, &calib, &mut |_, _| {}).unwrap();
@@ -50,6 +51,75 @@ fn explore_tinydevo() {
             let r = gapc_quant::evaluate(&g, &qg, &test, &mut |_, _| {}).unwrap();
             println!("=== {m} {o}\n{}", r.to_markdown());
         }
+    }
+}
+
+/// `PREC='GLOB=TYPE;GLOB=TYPE'`: overrides, in order (later wins).
+fn prec_overrides() -> Vec<gapc_quant::Override> {
+    std::env::var("PREC")
+        .unwrap_or_default()
+        .split(';')
+        .filter(|s| !s.is_empty())
+        .map(|s| gapc_quant::policy::parse_override(s).unwrap())
+        .collect()
+}
+
+/// One layer at a time: every node f32 except the nodes matching `GLOB`
+/// (each int8-capable Conv of the patchifier in turn, with its InstanceNorm
+/// in fp16 when `NORM=fp16`). Prints the SQNR of that layer's own output
+/// and of the model outputs, so the loss each layer adds alone is visible.
+#[test]
+#[ignore]
+fn isolate_patchifier_layers() {
+    use gapc_ir::Op;
+    let g = common::load("onnx/tinydevo_240x180_patchifier.onnx", &[]);
+    let calib = common::samples(&g, "data/evg_240x180/calib.npz");
+    let test = common::samples(&g, "data/evg_240x180/test.npz");
+    let obs: Observer = std::env::var("OBS")
+        .unwrap_or_else(|_| "minmax".into())
+        .parse()
+        .unwrap();
+    let cal = gapc_quant::calibrate(&g, &calib, &mut |_, _| {}).unwrap();
+    let only = std::env::var("ONLY").unwrap_or_default();
+    let norm = std::env::var("NORM").unwrap_or_default();
+    for &n in g.order() {
+        let node = g.node(n);
+        if !matches!(node.op, Op::Conv(_) | Op::InstanceNorm { .. }) || !node.name.contains(&only) {
+            continue;
+        }
+        if matches!(node.op, Op::InstanceNorm { .. }) && norm != "only" {
+            continue;
+        }
+        let mut ov = vec![gapc_quant::policy::parse_override("*=f32").unwrap()];
+        let want = if matches!(node.op, Op::Conv(_)) {
+            "int8"
+        } else {
+            "fp16"
+        };
+        ov.push(gapc_quant::policy::parse_override(&format!("{}={want}", node.name)).unwrap());
+        if norm == "fp16" {
+            ov.push(gapc_quant::policy::parse_override("*InstanceNormalization=fp16").unwrap());
+        }
+        let opts = QuantOptions {
+            observer: obs,
+            overrides: ov,
+            ..Default::default()
+        };
+        let a = gapc_quant::policy::assign(&g, &opts.overrides).unwrap();
+        let qg = gapc_quant::quantize(&g, &cal, &a, &opts).unwrap();
+        let r = gapc_quant::evaluate(&g, &qg, &test, &mut |_, _| {}).unwrap();
+        let own = r.layers.iter().find(|e| e.node == node.name);
+        let outs: Vec<String> = r
+            .outputs
+            .iter()
+            .map(|o| format!("{} {:.2}", o.name, o.sqnr_db.unwrap_or(f64::INFINITY)))
+            .collect();
+        println!(
+            "{:60} own {:6.2}  {}",
+            node.name,
+            own.and_then(|e| e.sqnr_db).unwrap_or(f64::INFINITY),
+            outs.join("  ")
+        );
     }
 }
 
