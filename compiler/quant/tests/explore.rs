@@ -1,4 +1,6 @@
 //! Manual exploration (ignored): prints TinyDEVO reports per observer.
+//! Env: `WHICH=patch|update|both`, `OBS=minmax,percentile:99.99,mse`,
+//! `PREC='GLOB=TYPE;GLOB=TYPE'` (precision overrides, later wins).
 mod common;
 use gapc_quant::{Observer, QuantOptions};
 
@@ -64,9 +66,10 @@ fn prec_overrides() -> Vec<gapc_quant::Override> {
         .collect()
 }
 
-/// One layer at a time: every node f32 except the nodes matching `GLOB`
-/// (each int8-capable Conv of the patchifier in turn, with its InstanceNorm
-/// in fp16 when `NORM=fp16`). Prints the SQNR of that layer's own output
+/// One layer at a time: every node f32 except one
+/// (each Conv of the patchifier in int8 in turn; `NORM=only`: each
+/// InstanceNorm in fp16 instead; `NORM=fp16`: all InstanceNorms in fp16 as
+/// well; `ONLY=/fnet` restricts to matching names). Prints the SQNR of that layer's own output
 /// and of the model outputs, so the loss each layer adds alone is visible.
 #[test]
 #[ignore]
