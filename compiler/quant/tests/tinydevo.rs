@@ -22,7 +22,12 @@ fn tinydevo_patchifier_sqnr() {
         gapc_quant::evaluate(&g, &qg, &test, &mut |_, _| {}).unwrap()
     };
     // Default policy, minmax: measured fmap 16.40, imap 38.32, score 53.76 dB.
-    let r = report(&QuantOptions::default());
+    let mut r = report(&QuantOptions::default());
+    r.observer = QuantOptions::default().observer.to_string();
+    r.calib_samples = calib.len();
+    // The whole report (per output and per layer, 0.01 dB) is reviewed like
+    // code: a change in any layer's accuracy shows up in the diff.
+    insta::assert_snapshot!("tinydevo_240x180_patchifier_report", r.to_markdown());
     let got = [sqnr(&r, "fmap"), sqnr(&r, "imap"), sqnr(&r, "score")];
     assert!(
         got[0] >= 15.4 && got[1] >= 37.3 && got[2] >= 52.7,
