@@ -30,11 +30,13 @@
 //! before `Ne16Wait`; transfer ids are below the engine's limit; nothing is
 //! outstanding at the end.
 
+mod glob;
 mod precision;
 mod text;
 mod types;
 mod validate;
 
+pub use glob::glob_match;
 pub use precision::{ExecPrecision, Precisions};
 pub use text::{job_line, print_program};
 pub use types::*;

@@ -106,30 +106,7 @@ pub fn parse_policy_toml(text: &str, origin: &str) -> Result<Vec<Override>, Quan
         .collect()
 }
 
-/// `*` matches any run of characters (including `/`), `?` one character.
-pub fn glob_match(glob: &str, name: &str) -> bool {
-    let g: Vec<char> = glob.chars().collect();
-    let n: Vec<char> = name.chars().collect();
-    // Iterative matcher with backtracking to the last star.
-    let (mut gi, mut ni) = (0, 0);
-    let mut star: Option<(usize, usize)> = None;
-    while ni < n.len() {
-        if gi < g.len() && (g[gi] == '?' || g[gi] == n[ni]) {
-            gi += 1;
-            ni += 1;
-        } else if gi < g.len() && g[gi] == '*' {
-            star = Some((gi, ni));
-            gi += 1;
-        } else if let Some((sg, sn)) = star {
-            gi = sg + 1;
-            ni = sn + 1;
-            star = Some((sg, sn + 1));
-        } else {
-            return false;
-        }
-    }
-    g[gi..].iter().all(|&c| c == '*')
-}
+pub use gapc_program::glob_match;
 
 /// Can the int8 reference executor (and the int8 kernels) run this op?
 pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
