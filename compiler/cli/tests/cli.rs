@@ -217,7 +217,15 @@ fn quantize_reports_sqnr_and_run_quantized_needs_calibration() {
     let case = repo().join("models/ops/cases/conv_3x3_pad1_bias");
     let arg = format!("x={}", case.join("in.x.npy").display());
     let out = dir.path().join("o");
-    let o = gapc(&["run", CONV, "--input", &arg, "--out", out.to_str().unwrap(), "--quantized"]);
+    let o = gapc(&[
+        "run",
+        CONV,
+        "--input",
+        &arg,
+        "--out",
+        out.to_str().unwrap(),
+        "--quantized",
+    ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--calib"), "{}", stderr(&o));
     let o = gapc(&[

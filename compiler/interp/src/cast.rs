@@ -102,7 +102,6 @@ pub(crate) fn cast(x: &Tensor, to: DType) -> OpResult<Tensor> {
     tensor(x.dims().to_vec(), d)
 }
 
-
 /// `Quantize`: q = clamp(round_half_even(x / scale) + zero_point) in the
 /// range of `to` (int8 or uint8), the division done in f32.
 pub(crate) fn quantize(x: &Tensor, scale: f32, zero_point: i32, to: DType) -> OpResult<Tensor> {

@@ -636,10 +636,16 @@ pub fn infer_node(g: &mut Graph, n: NodeId) -> Result<Vec<TensorType>, PassError
             let n_side = 2 * radius + 1;
             match coords.as_slice() {
                 [e, 2, 3, 3] => vec![tt(DType::F32, vec![*e, n_side, n_side, 3, 3])],
-                _ => return Err(err(format!("coords must be [edges, 2, 3, 3], got {coords:?}"))),
+                _ => {
+                    return Err(err(format!(
+                        "coords must be [edges, 2, 3, 3], got {coords:?}"
+                    )))
+                }
             }
         }
-        Op::BundleAdjust { .. } => vec![tt(DType::F32, d0()?), tt(DType::F32, input_dims(g, n, 1)?)],
+        Op::BundleAdjust { .. } => {
+            vec![tt(DType::F32, d0()?), tt(DType::F32, input_dims(g, n, 1)?)]
+        }
         Op::Dropout => {
             let x = d0()?;
             let mut v = vec![tt(t0()?, x.clone())];
