@@ -54,6 +54,9 @@ pub enum Source {
     Value(ValueId),
     /// Packed weights/params synthesized for the layer (bytes per output channel).
     Packed {
+        // Read by nobody yet: the sizes are folded into the operand's dims; kept
+        // because the emitter will need the per-channel record length.
+        #[allow(dead_code)]
         per_channel: u64,
     },
 }
@@ -387,7 +390,7 @@ pub fn build(
         slicing,
     };
     let mut iter_dims = out.clone();
-    let mut rows_axis = 0;
+    let rows_axis;
     let mut cols_axis = None;
     let mut chan_align = 0;
     match &node.op {
