@@ -12,13 +12,17 @@ use std::process::ExitCode;
     name = "gapc",
     version,
     about = "Ahead-of-time compiler for neural networks on the GreenWaves GAP9",
-    long_about = "gapc imports an ONNX model, canonicalizes it, and (in later stages) quantizes, \
-places, tiles and plans it for GAP9, emitting C and Rust with a predicted latency and memory map.\n\n\
+    long_about = "gapc imports an ONNX model, canonicalizes it, quantizes it (int8 with fp16/bf16 \
+where int8 does not fit), places every layer on NE16 or the cluster, tiles it across L3/L2/L1, \
+plans every byte, and predicts latency, energy and peak memory with a cycle-approximate model of \
+the target (all such numbers are modeled, not measured).\n\n\
 Symbolic dims (ONNX dim_param) are bound with --dim NAME=VALUE; models exported by gapc's \
 model scripts carry default values in their metadata.",
-    after_help = "Examples:\n  gapc inspect models/onnx/tinydevo_patchifier_346x260.onnx\n  \
+    after_help = "Examples:\n  gapc inspect models/onnx/tinydevo_346x260_patchifier.onnx\n  \
 gapc inspect models/onnx/tinydevo_update.onnx --dim edges=4848 --json\n  \
-gapc run model.onnx --input x=x.npy --out out/\n\nDocs: docs/cli.md"
+gapc compile models/onnx/tinydevo_update.onnx --target gap9 -o out/upd --max-latency-ms 500\n  \
+gapc quantize MODEL.onnx --calib calib.npz --test test.npz --report q.md\n  \
+gapc run model.onnx --input x=x.npy --out out/\n\nExit status: 0 ok, 1 error, 2 budget missed or usage error. Docs: docs/cli.md"
 )]
 struct Cli {
     #[command(subcommand)]
