@@ -87,6 +87,31 @@ pub struct Recorded {
     pub l1_usable: Option<String>,
     pub l2_usable: Option<String>,
     pub l3_bytes: Option<String>,
+    /// Quantization flags (`--calib` and friends); without `--calib` the
+    /// default precision policy is used.
+    #[serde(default)]
+    pub quant: Option<crate::quantize::QuantFlags>,
+}
+
+/// The planner's precision table restricted to the canonical graph `g`.
+///
+/// The quantized graph is `g` plus explicit conversion nodes (ids appended
+/// after `g`'s), so `g`'s nodes and values keep their ids; the planner plans
+/// `g` and inserts its own conversion layers wherever a kernel reads a value
+/// stored in another type.
+pub fn precisions_for_graph(g: &Graph, p: gapc_program::Precisions) -> gapc_program::Precisions {
+    let mut out = gapc_program::Precisions::default();
+    for &n in g.order() {
+        if let Some(&e) = p.node.get(&n) {
+            out.node.insert(n, e);
+        }
+    }
+    for (v, _) in g.values.iter() {
+        if let Some(&d) = p.value.get(&v) {
+            out.value.insert(v, d);
+        }
+    }
+    out
 }
 
 /// The budget table printed when `--max-*` limits are missed.

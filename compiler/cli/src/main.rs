@@ -114,6 +114,10 @@ struct CompileArgs {
     dump_after: Option<String>,
     #[command(flatten)]
     sim: SimArgs,
+    /// Quantization: with --calib, precisions come from calibrated PTQ (and
+    /// --precision/--policy overrides) instead of the default policy.
+    #[command(flatten)]
+    quant: gapc_cli::quantize::QuantFlags,
 }
 
 /// Simulation and budget flags (shared by `compile` and `simulate`).
@@ -245,7 +249,16 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     let target = load_target(&a.target)?;
     let g = load_canonical(&a.model, &a.dims, Layout::Nhwc, &a.dump_after)?;
     compile::check_canonical(&g)?;
-    let precisions = gapc_program::Precisions::default_policy_for(&g, &target);
+    let precisions = if a.quant.calib.is_some() {
+        let (qg, _, ncal) = gapc_cli::quantize::quantize_graph(&g, &a.quant)?;
+        eprintln!("quantized with {ncal} calibration samples");
+        compile::precisions_for_graph(&g, gapc_quant::precisions(&qg))
+    } else {
+        if !a.quant.precision.is_empty() || a.quant.policy.is_some() {
+            bail!("--precision/--policy need --calib (quantization sets the precisions)");
+        }
+        gapc_program::Precisions::default_policy_for(&g, &target)
+    };
     let opts = gapc_plan::PlanOptions {
         engine_overrides: compile::parse_engine_overrides(&a.engines)?,
         l1_usable: a
@@ -289,6 +302,7 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         l1_usable: a.l1_usable.clone(),
         l2_usable: a.l2_usable.clone(),
         l3_bytes: a.l3_bytes.clone(),
+        quant: a.quant.calib.is_some().then(|| a.quant.clone()),
     };
     let files = vec![
         (
@@ -401,6 +415,13 @@ fn cmd_simulate(dir: PathBuf, sim: SimArgs) -> Result<ExitCode> {
         l3_bytes: rec.l3_bytes,
         dump_after: None,
         sim,
+        quant: rec.quant.unwrap_or(gapc_cli::quantize::QuantFlags {
+            calib: None,
+            precision: Vec::new(),
+            policy: None,
+            weight_bits: 8,
+            observer: "minmax".into(),
+        }),
     };
     cmd_compile(args)
 }

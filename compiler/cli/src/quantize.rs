@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Quantization flags shared by `gapc quantize` and `gapc run --quantized`.
-#[derive(clap::Args, Clone, Debug)]
+#[derive(clap::Args, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct QuantFlags {
     /// Calibration data: FILE.npz (keys = input names, leading axis = sample)
     /// or random:N (N samples of N(0,1) for every float input).

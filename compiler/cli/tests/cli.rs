@@ -241,3 +241,66 @@ fn quantize_reports_sqnr_and_run_quantized_needs_calibration() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
 }
+
+#[test]
+fn compile_with_calib_plans_the_quantizers_precisions() {
+    let dir = tempfile::tempdir().unwrap();
+    let int8 = dir.path().join("int8");
+    let fp16 = dir.path().join("fp16");
+    let calib = "models/data/evg_240x180/calib.npz";
+    let o = gapc(&[
+        "compile",
+        PATCH,
+        "-o",
+        int8.to_str().unwrap(),
+        "--calib",
+        calib,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = gapc(&[
+        "compile",
+        PATCH,
+        "-o",
+        fp16.to_str().unwrap(),
+        "--calib",
+        calib,
+        "--precision",
+        "/fnet/*=fp16",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let engines = |d: &std::path::Path| -> Vec<(String, String)> {
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(d.join("report.json")).unwrap()).unwrap();
+        r["layers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| {
+                (
+                    l["name"].as_str().unwrap().to_string(),
+                    l["engine"].as_str().unwrap().to_string(),
+                )
+            })
+            .collect()
+    };
+    // fp16 fnet convs cannot run on NE16 (int8 only): the override moves them
+    // to the cluster, which the planned Program must show.
+    let on_ne16 = |v: &[(String, String)]| {
+        v.iter()
+            .filter(|(n, e)| n.starts_with("/fnet/") && n.ends_with("/Conv") && e.contains("ne16"))
+            .count()
+    };
+    assert!(on_ne16(&engines(&int8)) > 0, "{:?}", engines(&int8));
+    assert_eq!(on_ne16(&engines(&fp16)), 0);
+    // --precision without --calib is refused rather than ignored.
+    let o = gapc(&[
+        "compile",
+        PATCH,
+        "-o",
+        int8.to_str().unwrap(),
+        "--precision",
+        "/fnet/*=fp16",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("need --calib"), "{}", stderr(&o));
+}
