@@ -287,8 +287,19 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             list.join("\n")
         );
     }
+    // One trace event per job: for multi-million-job Programs (DEVO's update)
+    // the trace alone would need tens of GB, so it is left out with a note.
+    let trace = program.jobs.len() <= TRACE_MAX_JOBS;
+    if !trace {
+        eprintln!(
+            "note: {} jobs: trace.json is written without events (more than {} jobs)",
+            program.jobs.len(),
+            TRACE_MAX_JOBS
+        );
+    }
     let sim_opts = gapc_sim::SimOptions {
         blocks: parse_blocks(&a.sim.blocks)?,
+        trace,
         ..gapc_sim::SimOptions::default()
     };
     let report = gapc_sim::simulate(&program, &target, &sim_opts).map_err(|e| {
@@ -335,6 +346,9 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     );
     check_budgets(&report, &a.sim)
 }
+
+/// Programs with more jobs than this get an event-less trace.json.
+const TRACE_MAX_JOBS: usize = 2_000_000;
 
 fn parse_blocks(flags: &[String]) -> Result<Vec<(String, String)>> {
     flags
