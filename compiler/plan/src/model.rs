@@ -112,6 +112,22 @@ pub struct LayerModel {
     pub work: Work,
 }
 
+/// Range `(start, len)` of one axis of extent `d` for a tile that starts at
+/// `o0` and spans `len`: through the halo of a windowed op's input, or clipped
+/// to the axis; with the padding `(before, after)` the halo cut off.
+fn axis_range(d: u64, o0: u64, len: u64, halo: Option<&Halo>) -> ((u64, u64), (u64, u64)) {
+    match halo {
+        Some(h) => {
+            let (s, e, pb, pa) = h.map(o0, len);
+            ((s, e - s), (pb, pa))
+        }
+        None => {
+            let s = o0.min(d);
+            ((s, len.min(d - s)), (0, 0))
+        }
+    }
+}
+
 /// Region of `o` (per dim: start, len) for tile origin `(r0, w0, c0)` and extent `t`,
 /// plus the padding `[top, left, bottom, right]` the halo cut off.
 pub fn region(o: &Opnd, r0: u64, w0: u64, c0: u64, t: Tile) -> (Vec<(u64, u64)>, [u64; 4]) {
@@ -123,7 +139,7 @@ pub fn region(o: &Opnd, r0: u64, w0: u64, c0: u64, t: Tile) -> (Vec<(u64, u64)>,
         Slicing::ChanResident => {
             let a = o.chan_axis();
             if let Some(r) = reg.get_mut(a) {
-                *r = (c0.min(o.dims[a]), t.tc.min(o.dims[a] - c0.min(o.dims[a])));
+                *r = axis_range(o.dims[a], c0, t.tc, None).0;
             }
         }
         Slicing::Stream {
@@ -132,31 +148,16 @@ pub fn region(o: &Opnd, r0: u64, w0: u64, c0: u64, t: Tile) -> (Vec<(u64, u64)>,
             cols_axis,
             chan,
         } => {
-            let d = o.dims[*rows_axis];
-            reg[*rows_axis] = match rows_halo {
-                Some(h) => {
-                    let (s, e, pb, pa) = h.map(r0, t.tr);
-                    pad[0] = pb;
-                    pad[2] = pa;
-                    (s, e - s)
-                }
-                None => (r0.min(d), t.tr.min(d - r0.min(d))),
-            };
+            let (r, (pb, pa)) = axis_range(o.dims[*rows_axis], r0, t.tr, rows_halo.as_ref());
+            reg[*rows_axis] = r;
+            (pad[0], pad[2]) = (pb, pa);
             if let Some((ax, halo)) = cols_axis {
-                let d = o.dims[*ax];
-                reg[*ax] = match halo {
-                    Some(h) => {
-                        let (s, e, pb, pa) = h.map(w0, t.tw);
-                        pad[1] = pb;
-                        pad[3] = pa;
-                        (s, e - s)
-                    }
-                    None => (w0.min(d), t.tw.min(d - w0.min(d))),
-                };
+                let (r, (pb, pa)) = axis_range(o.dims[*ax], w0, t.tw, halo.as_ref());
+                reg[*ax] = r;
+                (pad[1], pad[3]) = (pb, pa);
             }
             if *chan && last != *rows_axis {
-                let d = o.dims[last];
-                reg[last] = (c0.min(d), t.tc.min(d - c0.min(d)));
+                reg[last] = axis_range(o.dims[last], c0, t.tc, None).0;
             }
         }
     }
