@@ -208,6 +208,14 @@ fn i8type(d: DType) -> Option<&'static str> {
     }
 }
 
+/// The C element-type symbols of an int8 kernel's input and output.
+fn int8_types(x: &Op_, y: &Op_) -> Result<(&'static str, &'static str), String> {
+    Ok((
+        i8type(x.dtype).ok_or("input is not int8")?,
+        i8type(y.dtype).ok_or("output is not int8")?,
+    ))
+}
+
 fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
     let mut expect = elem;
     for (n, s) in shape.iter().zip(strides).rev() {
@@ -277,14 +285,19 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
     let op_name = op.map(|o| o.name()).unwrap_or("?");
     let need =
         |role: OperandRole| operand(p, k, role).ok_or_else(|| format!("no {role:?} operand"));
+    // Input, weights, per-channel parameters and output: what every
+    // weighted kernel (NE16 and cluster conv/FC) reads and writes.
+    let weighted = || -> Result<_, String> {
+        Ok((
+            need(OperandRole::Input(0))?,
+            need(OperandRole::Weights)?,
+            need(OperandRole::Params)?,
+            need(OperandRole::Output(0))?,
+        ))
+    };
     match k.kernel {
         KernelKind::Ne16Conv3x3 | KernelKind::Ne16Depthwise3x3 | KernelKind::Ne16Conv1x1 => {
-            let (x, w, par, y) = (
-                need(OperandRole::Input(0))?,
-                need(OperandRole::Weights)?,
-                need(OperandRole::Params)?,
-                need(OperandRole::Output(0))?,
-            );
+            let (x, w, par, y) = weighted()?;
             let (ih, iw, ic) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
             let (oh, ow, oc) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
             let Some(Op::Conv(a)) = op else {
@@ -328,12 +341,7 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             ];
         }
         KernelKind::Ne16Linear => {
-            let (x, w, par, y) = (
-                need(OperandRole::Input(0))?,
-                need(OperandRole::Weights)?,
-                need(OperandRole::Params)?,
-                need(OperandRole::Output(0))?,
-            );
+            let (x, w, par, y) = weighted()?;
             let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
             let (_, n) = rows_cols(&y).ok_or("output is not contiguous")?;
             if m != 1 {
@@ -363,21 +371,13 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             ];
         }
         KernelKind::ClusterConvInt8 | KernelKind::ClusterDepthwiseInt8 => {
-            let (x, w, par, y) = (
-                need(OperandRole::Input(0))?,
-                need(OperandRole::Weights)?,
-                need(OperandRole::Params)?,
-                need(OperandRole::Output(0))?,
-            );
+            let (x, w, par, y) = weighted()?;
             let (ih, iw, ic) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
             let (oh, ow, oc) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
             let Some(Op::Conv(a)) = op else {
                 return Err(format!("node is {op_name}, not Conv"));
             };
-            let (it, ot) = (
-                i8type(x.dtype).ok_or("input is not int8")?,
-                i8type(y.dtype).ok_or("output is not int8")?,
-            );
+            let (it, ot) = int8_types(&x, &y)?;
             let pad = k.geometry.pad;
             c.call = "fork";
             c.args_type = "gapc_conv_i8_args_t";
@@ -410,18 +410,10 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             ];
         }
         KernelKind::ClusterFcInt8 => {
-            let (x, w, par, y) = (
-                need(OperandRole::Input(0))?,
-                need(OperandRole::Weights)?,
-                need(OperandRole::Params)?,
-                need(OperandRole::Output(0))?,
-            );
+            let (x, w, par, y) = weighted()?;
             let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
             let (_, n) = rows_cols(&y).ok_or("output is not contiguous")?;
-            let (it, ot) = (
-                i8type(x.dtype).ok_or("input is not int8")?,
-                i8type(y.dtype).ok_or("output is not int8")?,
-            );
+            let (it, ot) = int8_types(&x, &y)?;
             c.call = "fork";
             c.args_type = "gapc_fc_i8_args_t";
             c.entry = "gapc_fc_i8";
