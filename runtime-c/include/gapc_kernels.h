@@ -120,6 +120,10 @@ typedef struct {
     uint32_t stride; /* 1 or 2 (3x3 modes); 1 for 1x1 and linear */
     uint32_t pad_top, pad_left, pad_bottom, pad_right; /* 0 or 1 each, 3x3 modes */
     uint8_t pad_value;
+    /* Bytes from one output channel's weights to the next; 0 = dense
+     * (k*k*in_c, depthwise k*k). The compiler reserves the packed size per
+     * channel and stores the unpacked weights at the start of each slot. */
+    uint32_t w_stride;
 } gapc_ne16_job_t;
 
 enum {
@@ -230,7 +234,9 @@ typedef enum {
     GAPC_CVT_F32_TO_BF16,
     GAPC_CVT_BF16_TO_F32,
     GAPC_CVT_F16_TO_BF16,
-    GAPC_CVT_BF16_TO_F16
+    GAPC_CVT_BF16_TO_F16,
+    GAPC_CVT_F32_TO_I8,     /* quantize an f32 graph input: clamp(rhe(x * inv_scale) + zp) */
+    GAPC_CVT_I8_TO_F32      /* dequantize to an f32 graph output: (float)(q - zp) * scale */
 } gapc_cvt_t;
 typedef struct {
     const void *x;

@@ -140,6 +140,8 @@ gapc_bf16_t gapc_div_bf16(gapc_bf16_t a, gapc_bf16_t b);
 int32_t gapc_round_half_even_f32(float v);
 gapc_f16_t gapc_dequantize_f16(int32_t q, int32_t zero_point, float scale);
 gapc_bf16_t gapc_dequantize_bf16(int32_t q, int32_t zero_point, float scale);
+/* f32 -> int: clamp(rhe(x * inv_scale) + zp, qmin, qmax) (graph inputs). */
+int32_t gapc_quantize_f32(float x, float inv_scale, int32_t zero_point, int32_t qmin, int32_t qmax);
 int32_t gapc_quantize_f16(gapc_f16_t x, float inv_scale, int32_t zero_point, int32_t qmin, int32_t qmax);
 int32_t gapc_quantize_bf16(gapc_bf16_t x, float inv_scale, int32_t zero_point, int32_t qmin,
                            int32_t qmax);

@@ -169,6 +169,8 @@ void gapc_convert(void *args)
         case GAPC_CVT_BF16_TO_F32: y32[i] = gapc_bf16_to_f32(x16[i]); break;
         case GAPC_CVT_F16_TO_BF16: y16[i] = gapc_f16_to_bf16(x16[i]); break;
         case GAPC_CVT_BF16_TO_F16: y16[i] = gapc_bf16_to_f16(x16[i]); break;
+        case GAPC_CVT_F32_TO_I8: ys8[i] = (int8_t)gapc_quantize_f32(x32[i], a->inv_scale, a->zero_point, -128, 127); break;
+        case GAPC_CVT_I8_TO_F32: y32[i] = (float)((int32_t)xs8[i] - a->zero_point) * a->scale; break;
         }
     }
 }

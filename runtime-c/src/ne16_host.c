@@ -75,7 +75,8 @@ int gapc_ne16_run(const gapc_ne16_job_t *j)
     }
     if (j->mode == GAPC_NE16_LINEAR) {
         for (uint32_t o = 0; o < j->out_c; o++) {
-            int32_t acc = gapc_dot_u8_i8(j->in, j->w + (size_t)o * j->in_c, j->in_c);
+            size_t ws = j->w_stride ? j->w_stride : j->in_c;
+            int32_t acc = gapc_dot_u8_i8(j->in, j->w + (size_t)o * ws, j->in_c);
             store(j, o, gapc_ne16_normquant(acc, &j->norm[o]));
         }
         return GAPC_NE16_OK;
@@ -87,7 +88,8 @@ int gapc_ne16_run(const gapc_ne16_job_t *j)
         for (uint32_t ox = 0; ox < j->out_w; ox++) {
             for (uint32_t oc = 0; oc < j->out_c; oc++) {
                 uint32_t acc = 0;
-                const int8_t *wo = j->w + (size_t)oc * k * k * icw;
+                size_t ws = j->w_stride ? j->w_stride : (size_t)k * k * icw;
+                const int8_t *wo = j->w + (size_t)oc * ws;
                 for (uint32_t ky = 0; ky < k; ky++) {
                     int64_t iy = (int64_t)oy * j->stride + ky - j->pad_top;
                     for (uint32_t kx = 0; kx < k; kx++) {

@@ -382,6 +382,11 @@ static int32_t quantize_f32(float v, float inv_scale, int32_t zero_point, int32_
     return (int32_t)(r < qmin ? qmin : r > qmax ? qmax : r);
 }
 
+int32_t gapc_quantize_f32(float x, float inv_scale, int32_t zero_point, int32_t qmin, int32_t qmax)
+{
+    return quantize_f32(x, inv_scale, zero_point, qmin, qmax);
+}
+
 int32_t gapc_quantize_f16(gapc_f16_t x, float inv_scale, int32_t zero_point, int32_t qmin, int32_t qmax)
 {
     return quantize_f32(gapc_f16_to_f32(x), inv_scale, zero_point, qmin, qmax);

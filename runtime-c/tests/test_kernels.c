@@ -213,7 +213,7 @@ TEST(ne16_host_equals_cluster_conv)
         gapc_conv_i8_args_t c = {x, wt, bias, rq, yc, in_h, in_w, lin ? CI : CI, out_h, out_w, oc, k, k, s, s, 1, 1,
                                  pad, pad, dw ? CI : 1, 0, GAPC_S8, cases[t].unsigned_out ? GAPC_U8 : GAPC_S8};
         pi_cl_team_fork(8, gapc_conv_i8, &c);
-        gapc_ne16_job_t j = {cases[t].mode, xu, wt, norm, yn, in_h, in_w, CI, out_h, out_w, oc, s, pad, pad, 0, 0, 128};
+        gapc_ne16_job_t j = {cases[t].mode, xu, wt, norm, yn, in_h, in_w, CI, out_h, out_w, oc, s, pad, pad, 0, 0, 128, 0};
         /* Bottom/right padding NE16 needs to give exactly out_h x out_w. */
         j.pad_bottom = (out_h - 1) * s + k - in_h - pad;
         j.pad_right = (out_w - 1) * s + k - in_w - pad;
@@ -232,7 +232,7 @@ TEST(ne16_refuses_what_it_cannot_do)
     static int8_t w[16 * 16 * 9], y[4 * 4 * 16];
     gapc_ne16_norm_t norm[16];
     for (int i = 0; i < 16; i++) norm[i] = (gapc_ne16_norm_t){1, 8, 0, 0, 0, GAPC_NE16_OUT_S8};
-    gapc_ne16_job_t j = {GAPC_NE16_CONV3X3, xu, w, norm, y, 4, 4, 16, 4, 4, 16, 1, 1, 1, 1, 1, 0};
+    gapc_ne16_job_t j = {GAPC_NE16_CONV3X3, xu, w, norm, y, 4, 4, 16, 4, 4, 16, 1, 1, 1, 1, 1, 0, 0};
     CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_OK);
     j.stride = 3;
     CHECK_EQ_INT(gapc_ne16_run(&j), GAPC_NE16_BAD_STRIDE);
