@@ -330,10 +330,13 @@ static void dma_issue(pi_cl_dma_cmd_t *c)
     uint32_t n = lines_of(c->size, c->length);
     for (uint32_t r = 0; r < n; r++) {
         uint32_t len = r + 1 < n ? c->length : c->size - r * c->length;
-        uintptr_t p = c->ext + (uintptr_t)r * c->stride;
+        /* Named uintptr_t: where uint32_t is unsigned long (RV32 newlib/picolibc), the product
+         * of a uintptr_t and a uint32_t is an unsigned long, not a uintptr_t. */
+        uintptr_t off = (uintptr_t)r * c->stride;
+        uintptr_t p = c->ext + off;
         if (p < c->ext || !find_region(p, len, GAPC_LEVEL_L2, &name, &base)) {
             host_fail("%s: line %" PRIu32 " (external bytes +0x%" PRIxPTR ", %" PRIu32 " bytes) is not inside L2 "
-                      "or a registered L2 region", what, r, (uintptr_t)r * c->stride, len);
+                      "or a registered L2 region", what, r, off, len);
             return;
         }
     }
