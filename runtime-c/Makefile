@@ -1,6 +1,8 @@
 # gapc runtime-c: host build and unit tests.
 #   make -C runtime-c test    plain -O2 build + tests, then ASan/UBSan build + tests
-# Needs only gcc (or any C11 compiler with -fsanitize) and make.
+#   make -C runtime-c riscv-test  the same tests cross-built for rv32imafc, run under qemu
+# Needs only gcc (or any C11 compiler with -fsanitize) and make; riscv-test
+# also needs the RISC-V packages named in riscv/rv32.mk.
 
 CC      ?= gcc
 CSTD    := -std=c11
@@ -16,7 +18,9 @@ HDRS  := $(wildcard include/*.h) tests/gapc_test.h
 
 BUILD := build
 
-.PHONY: all test test-plain test-sanitize clean
+include riscv/rv32.mk
+
+.PHONY: all test test-plain test-sanitize riscv-test clean
 all: $(addprefix $(BUILD)/plain/,$(TESTS))
 
 $(BUILD)/plain/test_vectors: tests/vectors/test_vectors.c $(SRCS) $(HDRS)
@@ -31,14 +35,23 @@ $(BUILD)/sanitize/test_vectors: tests/vectors/test_vectors.c $(SRCS) $(HDRS)
 $(BUILD)/sanitize/%: tests/%.c $(SRCS) $(HDRS)
 	@mkdir -p $(@D)
 	$(CC) $(CFLAGS_COMMON) $(SANFLAGS) -o $@ $< $(SRCS)
+RV_DEPS := $(SRCS) $(HDRS) $(RV_GLUE) riscv/rv32.mk
+$(BUILD)/riscv/test_vectors: tests/vectors/test_vectors.c $(RV_DEPS)
+	@mkdir -p $(@D)
+	$(RV_CC) $(CFLAGS_COMMON) $(RV_CFLAGS) -o $@ $< $(SRCS) $(RV_GLUE) $(RV_LDFLAGS)
+$(BUILD)/riscv/%: tests/%.c $(RV_DEPS)
+	@mkdir -p $(@D)
+	$(RV_CC) $(CFLAGS_COMMON) $(RV_CFLAGS) -o $@ $< $(SRCS) $(RV_GLUE) $(RV_LDFLAGS)
 
-# Runs every test binary of a variant, keeps each one's output in
-# $(BUILD)/<variant>/<test>.out and sums their "RESULT passed failed" lines.
+# Runs every test binary of a variant (through $(RUN_<variant>) if set, e.g.
+# qemu), keeps each one's output in $(BUILD)/<variant>/<test>.out and sums
+# their "RESULT passed failed" lines.
+RUN_riscv := $(RV_RUN)
 define run_variant
 	@set -e; p=0; f=0; \
 	for t in $(TESTS); do \
 	  args=""; [ $$t = test_vectors ] && args=tests/expected_hashes.txt; \
-	  if $(BUILD)/$(1)/$$t $$args > $(BUILD)/$(1)/$$t.out 2>&1; then rc=0; else rc=$$?; fi; \
+	  if $(RUN_$(1)) $(BUILD)/$(1)/$$t $$args > $(BUILD)/$(1)/$$t.out 2>&1; then rc=0; else rc=$$?; fi; \
 	  grep -v '^RESULT' $(BUILD)/$(1)/$$t.out | grep -E '^(FAIL|  )' || true; \
 	  r=$$(grep '^RESULT' $(BUILD)/$(1)/$$t.out | tail -1); \
 	  if [ -z "$$r" ]; then echo "$(1)/$$t: crashed (exit $$rc)"; tail -20 $(BUILD)/$(1)/$$t.out; f=$$((f+1)); continue; fi; \
@@ -59,6 +72,13 @@ test: test-plain test-sanitize
 	@set -- $$(cat $(BUILD)/plain/summary) $$(cat $(BUILD)/sanitize/summary); \
 	p=$$(($$1+$$3)); f=$$(($$2+$$4)); \
 	echo "$$p passed, $$f failed"; [ $$f -eq 0 ]
+
+# Same sources, same tests, same expected hashes as the host build: passing
+# means the numerics are bit-identical on RV32 with its FPU.
+riscv-test: $(addprefix $(BUILD)/riscv/,$(TESTS))
+	$(call run_variant,riscv)
+	@set -- $$(cat $(BUILD)/riscv/summary); \
+	echo "$$1 passed, $$2 failed"; [ $$2 -eq 0 ]
 
 clean:
 	rm -rf $(BUILD)
