@@ -72,3 +72,321 @@ fn fully_connected_by_hand() {
     let s_y = 2.55f64 / 255.0;
     assert!((((q - r.zero_point as i64) as f64) * s_y - 0.1).abs() <= s_y);
 }
+
+// The graphs below use power-of-two scales, so every real input is exactly
+// `c·s` for a centred integer `c = q − zp`, every multiplier is exact and the
+// integer results follow from the contract by hand: `round_half_up(acc·M) + zp`.
+
+fn f32_t(dims: &[usize], v: Vec<f32>) -> Tensor {
+    Tensor::from_f32(dims.to_vec(), v).unwrap()
+}
+
+fn value(g: &mut Graph, name: &str, dims: &[usize]) -> gapc_ir::ValueId {
+    g.add_value(name, TensorType::new(DType::F32, Shape::known(dims)))
+}
+
+/// Quantizes `g` with the given ranges (default policy) and runs it; returns
+/// the int8 outputs and the quantized graph.
+fn run_int8(
+    g: &Graph,
+    ranges: &[(gapc_ir::ValueId, f32, f32)],
+    inputs: Vec<(&str, Tensor)>,
+) -> (Vec<Vec<i64>>, gapc_quant::QuantizedGraph) {
+    let mut cal = Calibration::default();
+    for &(v, lo, hi) in ranges {
+        cal.stats.insert(v, stats(lo, hi));
+    }
+    let a = policy::assign(g, &[]).unwrap();
+    let qg = quantize(g, &cal, &a, &QuantOptions::default()).unwrap();
+    let inputs: Vec<(String, Tensor)> = inputs
+        .into_iter()
+        .map(|(n, t)| (n.to_string(), t))
+        .collect();
+    let out = run_reference(&qg, &inputs, &mut |_, _| {}).unwrap();
+    for (_, t) in &out {
+        assert_eq!(t.dtype(), DType::I8, "outputs stay int8");
+    }
+    let q = out
+        .iter()
+        .map(|(_, t)| t.data().to_i64_vec().unwrap())
+        .collect();
+    (q, qg)
+}
+
+/// Conv NHWC 1×3×3×1 → 2×2×2 (kernel 2×2, stride 2, pads top/left 1), so
+/// three of the four output positions read padding, which must be the input
+/// zero point (real 0), not integer 0.
+///
+/// Scales: x ∈ [−1, 2.984375] → s_x = 1/64, zp_x = −128 + 64 = −64;
+/// y ∈ [−4, 3.96875] → s_y = 1/32, zp_y = 0.
+/// Weights OHWI, channel 0 max |w| = 127/64 → s_w0 = 1/64, q_w0 = [127, −64, 32, 16];
+/// channel 1 max |w| = 127/32 → s_w1 = 1/32, q_w1 = [−32, 64, −127, 8].
+/// Requant M_c = s_x·s_w/s_y: M0 = 1/128, M1 = 1/64.
+/// Bias b = [0.25, −0.5] → round(b/(s_x s_w)) = [0.25·4096, −0.5·2048] = [1024, −1024];
+/// folded with zp_x: bias' = bias − zp_x·Σq_w = [1024 + 64·111, −1024 + 64·(−87)] = [8128, −6592].
+/// Centred input c = q − zp_x (x = c/64), padding c = 0:
+///   [ 64, −32,  16]
+///   [  0,  32, −64]
+///   [ 48, −16,   8]
+/// Σ c·q_w (+ unfolded bias), taps (ky,kx) = (0,0),(0,1),(1,0),(1,1):
+///   (0,0) taps pad,pad,pad,64:      ch0 16·64 + 1024 = 2048 → /128 = 16
+///                                    ch1 8·64 − 1024 = −512 → /64 = −8
+///   (0,1) taps pad,pad,−32,16:      ch0 32·(−32) + 16·16 + 1024 = 256 → 2
+///                                    ch1 −127·(−32) + 8·16 − 1024 = 3168 → 49.5 → 50 (half up)
+///   (1,0) taps pad,0,pad,48:        ch0 16·48 + 1024 = 1792 → 14
+///                                    ch1 8·48 − 1024 = −640 → −10
+///   (1,1) taps 32,−64,−16,8:        ch0 127·32 + 64·64 − 32·16 + 16·8 + 1024 = 8800 → 68.75 → 69
+///                                    ch1 −32·32 − 64·64 + 127·16 + 8·8 − 1024 = −4048 → −63.25 → −63
+/// (Reading integer 0 for padding instead would add −zp_x·Σ(padded q_w) = 64·(127−64+32) = 6080
+/// to ch0 at (0,0): 8128/128 = 63.5 → 64 instead of 16.)
+#[test]
+fn conv_with_zero_point_padding_by_hand() {
+    use gapc_ir::{AutoPad, ConvAttrs, Layout};
+    let mut g = Graph::new("conv");
+    let x = g.add_input(
+        "x",
+        TensorType::new(DType::F32, Shape::known(&[1, 3, 3, 1])),
+    );
+    let w = g.add_const(
+        "w",
+        f32_t(
+            &[2, 2, 2, 1],
+            [127.0, -64.0, 32.0, 16.0]
+                .iter()
+                .map(|q| q / 64.0)
+                .chain([-32.0f32, 64.0, -127.0, 8.0].iter().map(|q| q / 32.0))
+                .collect(),
+        ),
+    );
+    let b = g.add_const("b", f32_t(&[2], vec![0.25, -0.5]));
+    let y = value(&mut g, "y", &[1, 2, 2, 2]);
+    g.add_node(
+        "conv",
+        Op::Conv(ConvAttrs {
+            kernel: [2, 2],
+            strides: [2, 2],
+            pads: [1, 1, 0, 0],
+            dilations: [1, 1],
+            auto_pad: AutoPad::NotSet,
+            group: 1,
+            layout: Layout::Nhwc,
+            activation: Activation::None,
+        }),
+        vec![Some(x), Some(w), Some(b)],
+        vec![y],
+    );
+    g.outputs.push(y);
+    let c = [64.0f32, -32.0, 16.0, 0.0, 32.0, -64.0, 48.0, -16.0, 8.0];
+    let (out, qg) = run_int8(
+        &g,
+        &[(x, -1.0, 2.984375), (y, -4.0, 3.96875)],
+        vec![(
+            "x",
+            f32_t(&[1, 3, 3, 1], c.iter().map(|c| c / 64.0).collect()),
+        )],
+    );
+    let conv = *g.order().last().unwrap();
+    let NodeQuant::Linear {
+        zp_in,
+        bias,
+        requant,
+        ..
+    } = &qg.nodes[conv]
+    else {
+        panic!("{:?}", qg.nodes[conv])
+    };
+    assert_eq!(*zp_in, -64);
+    assert_eq!(bias, &vec![8128, -6592]);
+    let m: Vec<f64> = requant.iter().map(|r| r.mult.as_f64()).collect();
+    assert_eq!(m, vec![1.0 / 128.0, 1.0 / 64.0]);
+    assert!(requant.iter().all(|r| r.zero_point == 0));
+    assert_eq!(out[0], vec![16, -8, 2, 50, 14, -10, 69, -63]);
+}
+
+/// Residual add of a ∈ [−2, 1.984375] (s_a = 1/64, zp_a = 0) and
+/// b ∈ [−1, 14.9375] (s_b = 1/16, zp_b = −128 + 16 = −112) into
+/// out ∈ [−2, 5.96875] (s_o = 1/32, zp_o = −64): out = zp_o + round_half_up(0.5·c_a + 2·c_b).
+///   a = [0.5, −0.015625, 0.984375, −2]   → c_a = [32, −1, 63, −128]
+///   b = [0.25, −1, 3, 14.9375]           → c_b = [4, −16, 48, 239]
+///   0.5·c_a + 2·c_b = [24, −32.5, 127.5, 414] → [24, −32, 128, 414]
+///   + zp_o = [−40, −96, 64, 350 → 127 (clip)]
+///
+/// (Swapping the two multipliers would give 2·32 + 0.5·4 = 66 → 2 for the first element.)
+#[test]
+fn residual_add_with_two_scales_by_hand() {
+    let mut g = Graph::new("add");
+    let a = g.add_input("a", TensorType::new(DType::F32, Shape::known(&[1, 4])));
+    let b = g.add_input("b", TensorType::new(DType::F32, Shape::known(&[1, 4])));
+    let y = value(&mut g, "y", &[1, 4]);
+    g.add_node(
+        "add",
+        Op::Binary(gapc_ir::BinaryOp::Add),
+        vec![Some(a), Some(b)],
+        vec![y],
+    );
+    g.outputs.push(y);
+    let (out, qg) = run_int8(
+        &g,
+        &[(a, -2.0, 1.984375), (b, -1.0, 14.9375), (y, -2.0, 5.96875)],
+        vec![
+            ("a", f32_t(&[1, 4], vec![0.5, -0.015625, 0.984375, -2.0])),
+            ("b", f32_t(&[1, 4], vec![0.25, -1.0, 3.0, 14.9375])),
+        ],
+    );
+    let NodeQuant::Add(p) = &qg.nodes[*g.order().last().unwrap()] else {
+        panic!()
+    };
+    assert_eq!((p.zero_a, p.zero_b, p.zero_out), (0, -112, -64));
+    assert_eq!(
+        (
+            p.scale_a as f64 / (1u64 << p.shift) as f64,
+            p.scale_b as f64 / (1u64 << p.shift) as f64
+        ),
+        (0.5, 2.0)
+    );
+    assert_eq!(out[0], vec![-40, -96, 64, 127]);
+}
+
+/// AveragePool 2×2, stride 2, pads top/left 1, count_include_pad = 0 over a
+/// 3×3 input: the four windows hold 1, 2, 2 and 4 real elements, so
+/// `by_count[1]`, `by_count[2]` and `by_count[4]` are all used.
+/// x ∈ [−4, 27.875] → s = 1/8, zp = −128 + 32 = −96; out ∈ [−8, 55.75] → s = 1/4, zp = −96.
+/// out = −96 + round_half_up(Σc · (1/8)/(1/4) / count):
+///   c = [ 3, 5, −7 / 9, −2, 4 / 1, 6, 11 ]
+///   (0,0) {3}            1 elt: 3·0.5   = 1.5    → 2  → −94
+///   (0,1) {5, −7}        2 elts: −2·0.25 = −0.5  → 0  → −96
+///   (1,0) {9, 1}         2 elts: 10·0.25 = 2.5   → 3  → −93
+///   (1,1) {−2, 4, 6, 11} 4 elts: 19·0.125 = 2.375 → 2 → −94
+/// (Dividing by 4 everywhere, count_include_pad = 1, gives [−96, −96, −95, −94].)
+#[test]
+fn average_pool_excluding_padding_by_hand() {
+    use gapc_ir::{AutoPad, Layout, PoolAttrs};
+    let mut g = Graph::new("avg");
+    let x = g.add_input(
+        "x",
+        TensorType::new(DType::F32, Shape::known(&[1, 3, 3, 1])),
+    );
+    let y = value(&mut g, "y", &[1, 2, 2, 1]);
+    g.add_node(
+        "pool",
+        Op::AveragePool(PoolAttrs {
+            kernel: [2, 2],
+            strides: [2, 2],
+            pads: [1, 1, 0, 0],
+            dilations: [1, 1],
+            auto_pad: AutoPad::NotSet,
+            ceil_mode: false,
+            count_include_pad: false,
+            layout: Layout::Nhwc,
+        }),
+        vec![Some(x)],
+        vec![y],
+    );
+    g.outputs.push(y);
+    let c = [3.0f32, 5.0, -7.0, 9.0, -2.0, 4.0, 1.0, 6.0, 11.0];
+    let (out, qg) = run_int8(
+        &g,
+        &[(x, -4.0, 27.875), (y, -8.0, 55.75)],
+        vec![(
+            "x",
+            f32_t(&[1, 3, 3, 1], c.iter().map(|c| c / 8.0).collect()),
+        )],
+    );
+    let NodeQuant::AvgPool { zp_in, by_count } = &qg.nodes[*g.order().last().unwrap()] else {
+        panic!()
+    };
+    assert_eq!(*zp_in, -96);
+    assert_eq!(by_count[&4].mult.as_f64(), 0.125);
+    assert_eq!(out[0], vec![-94, -96, -93, -94]);
+    // The f32 interpreter agrees on the real values: [0.375, −0.125, 0.625, 0.59375]
+    // quantized to s = 1/4 (1.5, −0.5, 2.5, 2.375 steps; ties round up here).
+}
+
+/// GlobalAveragePool over 3×3 (count 9, a multiplier that is not a power of
+/// two): x s = 1/8, zp = −96; out ∈ [−2, 13.9375] → s = 1/16, zp = −96.
+/// M = (1/8)/(1/16)/9 = 2/9; choose_multiplier(2/9, 16 bit): the largest shift
+/// with round(2^shift·2/9) ≤ 65535 is 18 → scale = round(58254.2) = 58254.
+///   ch0 c = [1, 2, 3, 4, 5, 6, −1, 0, 0], Σ = 20:
+///       (20·58254 + 2^17) >> 18 = 1296152 >> 18 = 4   (real 40/9 = 4.44) → −92
+///   ch1 c = [−5, −4, −3, −2, −1, −6, −7, −2, −1], Σ = −31:
+///       (−31·58254 + 2^17) >> 18 = −1674802 >> 18 = −7 (floor; real −6.89) → −103
+#[test]
+fn global_average_pool_by_hand() {
+    use gapc_ir::Layout;
+    let mut g = Graph::new("gap");
+    let x = g.add_input(
+        "x",
+        TensorType::new(DType::F32, Shape::known(&[1, 3, 3, 2])),
+    );
+    let y = value(&mut g, "y", &[1, 1, 1, 2]);
+    g.add_node(
+        "gap",
+        Op::GlobalAveragePool {
+            layout: Layout::Nhwc,
+        },
+        vec![Some(x)],
+        vec![y],
+    );
+    g.outputs.push(y);
+    let c0 = [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0, -1.0, 0.0, 0.0];
+    let c1 = [-5.0f32, -4.0, -3.0, -2.0, -1.0, -6.0, -7.0, -2.0, -1.0];
+    let xs: Vec<f32> = c0
+        .iter()
+        .zip(&c1)
+        .flat_map(|(a, b)| [a / 8.0, b / 8.0])
+        .collect();
+    let (out, qg) = run_int8(
+        &g,
+        &[(x, -4.0, 27.875), (y, -2.0, 13.9375)],
+        vec![("x", f32_t(&[1, 3, 3, 2], xs))],
+    );
+    let NodeQuant::AvgPool { by_count, .. } = &qg.nodes[*g.order().last().unwrap()] else {
+        panic!()
+    };
+    let r = by_count[&9];
+    assert_eq!((r.mult.scale, r.mult.shift, r.zero_point), (58254, 18, -96));
+    assert_eq!(out[0], vec![-92, -103]);
+}
+
+/// Concat (axis 1) of a (s = 1/64, zp = 0), b (s = 1/16, zp = −112) and
+/// c (the output's own quantization) into out ∈ [−2, 5.96875] (s = 1/32, zp = −64):
+/// each input is `rescale`d: out = −64 + round_half_up(c_in · s_in/s_out).
+///   a = [0.984375, −0.015625] → c = [63, −1]   · 0.5 = [31.5, −0.5] → [32, 0]  → [−32, −64]
+///   b = [2, −1, 14.9375]      → c = [32, −16, 239] · 2 = [64, −32, 478]    → [0, −96, 127 (clip)]
+///   c = [1]                   → q = 32 − 64 = −32, multiplier 1 (identity)  → [−32]
+#[test]
+fn concat_of_different_scales_by_hand() {
+    let mut g = Graph::new("concat");
+    let a = g.add_input("a", TensorType::new(DType::F32, Shape::known(&[1, 2])));
+    let b = g.add_input("b", TensorType::new(DType::F32, Shape::known(&[1, 3])));
+    let c = g.add_input("c", TensorType::new(DType::F32, Shape::known(&[1, 1])));
+    let y = value(&mut g, "y", &[1, 6]);
+    g.add_node(
+        "concat",
+        Op::Concat { axis: 1 },
+        vec![Some(a), Some(b), Some(c)],
+        vec![y],
+    );
+    g.outputs.push(y);
+    let (out, qg) = run_int8(
+        &g,
+        &[
+            (a, -2.0, 1.984375),
+            (b, -1.0, 14.9375),
+            (c, -2.0, 5.96875),
+            (y, -2.0, 5.96875),
+        ],
+        vec![
+            ("a", f32_t(&[1, 2], vec![0.984375, -0.015625])),
+            ("b", f32_t(&[1, 3], vec![2.0, -1.0, 14.9375])),
+            ("c", f32_t(&[1, 1], vec![1.0])),
+        ],
+    );
+    let NodeQuant::Concat { zp_in, requant } = &qg.nodes[*g.order().last().unwrap()] else {
+        panic!()
+    };
+    assert_eq!(zp_in, &vec![0, -112, -64]);
+    let m: Vec<f64> = requant.iter().map(|r| r.mult.as_f64()).collect();
+    assert_eq!(m, vec![0.5, 2.0, 1.0]);
+    assert_eq!(out[0], vec![-32, -64, 0, -96, 127, -32]);
+}
