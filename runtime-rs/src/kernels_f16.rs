@@ -1,0 +1,398 @@
+//! Cluster fp16/bf16 kernels (runtime-c `kernels_f16.c`): LayerNorm,
+//! softmax, FC, gather rows, scatter-add/max rows and elementwise ops. All
+//! arithmetic is [`crate::numerics`]'; kernels only walk rows and split them.
+//! Tensors are bytes holding 16-bit values little endian.
+
+use crate::check;
+use crate::error::Error;
+use crate::le::Le;
+use crate::numerics::{
+    add_bf16, add_f16, div_bf16, div_f16, exp_bf16, exp_f16, f16_to_f32, layernorm_apply,
+    layernorm_stats, linear_f16, mul_bf16, mul_f16, recip_bf16, recip_f16, rsqrt_bf16, rsqrt_f16,
+    sigmoid_bf16, sigmoid_f16, softmax_apply, softmax_stats, sub_bf16, sub_f16, tanh_bf16,
+    tanh_f16, Bf16, F16,
+};
+use crate::split::Split;
+
+/// Where a kernel that may run in place reads its main input.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    Bytes(&'a [u8]),
+    /// The output buffer holds the input (runtime-c: `y` aliases `x`).
+    InPlace,
+}
+
+impl Input<'_> {
+    fn check(&self, kernel: &'static str, need: usize) -> Result<(), Error> {
+        match self {
+            Input::Bytes(x) => check::operand(kernel, "x", need, x.len()),
+            Input::InPlace => Ok(()),
+        }
+    }
+
+    /// Bytes `span` of the input, given the output buffer `y`.
+    fn bytes<'s>(&'s self, y: &'s [u8], span: core::ops::Range<usize>) -> &'s [u8] {
+        match self {
+            Input::Bytes(x) => x.get(span).unwrap_or(&[]),
+            Input::InPlace => y.get(span).unwrap_or(&[]),
+        }
+    }
+
+    /// 16-bit element `i`, given the output buffer `y`.
+    fn at16(&self, y: &[u8], i: usize) -> u16 {
+        match self {
+            Input::Bytes(x) => u16::load(x, i),
+            Input::InPlace => u16::load(y, i),
+        }
+        .unwrap_or(0)
+    }
+}
+
+fn f16_at(bytes: &[u8], i: usize) -> F16 {
+    F16::load(bytes, i).unwrap_or_default()
+}
+
+fn put16(y: &mut [u8], i: usize, v: u16) {
+    let _ = v.store(y, i); // in bounds: checked before the loops
+}
+
+fn rows_bytes(kernel: &'static str, rows: u32, n: u32) -> Result<usize, Error> {
+    check::bytes(
+        kernel,
+        check::product(kernel, "size overflows", &[rows, n])?,
+        2,
+    )
+}
+
+// ------------------------------------------------------------ layernorm ----
+
+/// LayerNorm over rows of `n` (runtime-c `gapc_layernorm_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct LayerNormF16<'a> {
+    /// `[rows][n]` f16.
+    pub x: Input<'a>,
+    /// `[n]` f16 each.
+    pub gamma: &'a [u8],
+    pub beta: &'a [u8],
+    pub rows: u32,
+    pub n: u32,
+    pub eps: f32,
+}
+
+/// LayerNorm into `y` (`[rows][n]` f16); splits rows. `n == 0` writes nothing.
+pub fn layernorm_f16(a: &LayerNormF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "layernorm_f16";
+    let total = rows_bytes(K, a.rows, a.n)?;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    let row = rows_bytes(K, 1, a.n)?;
+    check::operand(K, "gamma", row, a.gamma.len())?;
+    check::operand(K, "beta", row, a.beta.len())?;
+    let n = a.n as usize;
+    for r in split.range(a.rows as usize) {
+        let Some(s) = layernorm_stats(a.x.bytes(y, 2 * r * n..2 * (r + 1) * n), a.eps) else {
+            continue;
+        };
+        for j in 0..n {
+            let i = r * n + j;
+            let x = F16(a.x.at16(y, i));
+            let v = layernorm_apply(x, f16_at(a.gamma, j), f16_at(a.beta, j), &s);
+            put16(y, i, v.0);
+        }
+    }
+    Ok(())
+}
+
+// -------------------------------------------------------------- softmax ----
+
+/// Softmax over rows of `n` (runtime-c `gapc_softmax_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct SoftmaxF16<'a> {
+    /// `[rows][n]` f16.
+    pub x: Input<'a>,
+    pub rows: u32,
+    pub n: u32,
+}
+
+/// Softmax into `y` (`[rows][n]` f16); splits rows. `n == 0` writes nothing.
+pub fn softmax_f16(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "softmax_f16";
+    let total = rows_bytes(K, a.rows, a.n)?;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    let n = a.n as usize;
+    for r in split.range(a.rows as usize) {
+        let Some(s) = softmax_stats(a.x.bytes(y, 2 * r * n..2 * (r + 1) * n)) else {
+            continue;
+        };
+        for i in r * n..(r + 1) * n {
+            let v = softmax_apply(F16(a.x.at16(y, i)), &s);
+            put16(y, i, v.0);
+        }
+    }
+    Ok(())
+}
+
+// ------------------------------------------------------------------- fc ----
+
+/// f16 fully connected layer (runtime-c `gapc_fc_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct FcF16<'a> {
+    /// `[m][k]` f16.
+    pub x: &'a [u8],
+    /// `[n][k]` f16.
+    pub w: &'a [u8],
+    /// `[n]` f16, or zero.
+    pub bias: Option<&'a [u8]>,
+    pub m: u32,
+    pub k: u32,
+    pub n: u32,
+}
+
+/// `y[row][o] = linear_f16(x[row], w[o], bias[o])` into `[m][n]` f16;
+/// splits output features.
+pub fn fc_f16(a: &FcF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "fc_f16";
+    check::operand(K, "x", rows_bytes(K, a.m, a.k)?, a.x.len())?;
+    check::operand(K, "w", rows_bytes(K, a.n, a.k)?, a.w.len())?;
+    check::operand(K, "y", rows_bytes(K, a.m, a.n)?, y.len())?;
+    if let Some(b) = a.bias {
+        check::operand(K, "bias", rows_bytes(K, 1, a.n)?, b.len())?;
+    }
+    let (k, n) = (a.k as usize, a.n as usize);
+    let features = split.range(n);
+    for row in 0..a.m as usize {
+        let x = a.x.get(2 * row * k..2 * (row + 1) * k).unwrap_or(&[]);
+        for o in features.clone() {
+            let w = a.w.get(2 * o * k..2 * (o + 1) * k).unwrap_or(&[]);
+            let bias = a.bias.map_or(F16(0), |b| f16_at(b, o));
+            put16(y, row * n + o, linear_f16(x, w, bias).0);
+        }
+    }
+    Ok(())
+}
+
+// --------------------------------------------------------------- gather ----
+
+/// Gather rows of any element size (runtime-c `gapc_gather_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct Gather<'a> {
+    /// `[n_rows][row_len]` elements of `elem_bytes`.
+    pub table: &'a [u8],
+    /// `[n_idx]` int32; negative indices count from the end.
+    pub idx: &'a [u8],
+    pub n_idx: u32,
+    pub n_rows: u32,
+    pub row_len: u32,
+    pub elem_bytes: u32,
+}
+
+/// `y[i] = table[idx[i]]`; an index outside `[-n_rows, n_rows)` writes a
+/// zero row. Returns whether this call met such an index. Splits indices.
+pub fn gather_rows(a: &Gather<'_>, y: &mut [u8], split: Split) -> Result<bool, Error> {
+    const K: &str = "gather_rows";
+    let row_bytes = check::product(K, "row size overflows", &[a.row_len, a.elem_bytes])?;
+    check::operand(
+        K,
+        "table",
+        check::bytes(K, a.n_rows as usize, row_bytes)?,
+        a.table.len(),
+    )?;
+    check::operand(K, "idx", check::bytes(K, a.n_idx as usize, 4)?, a.idx.len())?;
+    check::operand(
+        K,
+        "y",
+        check::bytes(K, a.n_idx as usize, row_bytes)?,
+        y.len(),
+    )?;
+    let n_rows = i64::from(a.n_rows);
+    let mut bad = false;
+    for i in split.range(a.n_idx as usize) {
+        let mut k = i64::from(i32::load(a.idx, i).unwrap_or(0));
+        if k < 0 {
+            k += n_rows;
+        }
+        let dst = y
+            .get_mut(i * row_bytes..(i + 1) * row_bytes)
+            .unwrap_or(&mut []);
+        if k < 0 || k >= n_rows {
+            dst.fill(0);
+            bad = true;
+        } else {
+            let k = k as usize;
+            if let Some(src) = a.table.get(k * row_bytes..(k + 1) * row_bytes) {
+                dst.copy_from_slice(src);
+            }
+        }
+    }
+    Ok(bad)
+}
+
+// -------------------------------------------------------------- scatter ----
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ScatterKind {
+    /// `y = add_f16(y, src)`.
+    Add,
+    /// `y = src` when `f32(src) > f32(y)`.
+    Max,
+}
+
+/// Scatter f16 rows into a destination (runtime-c `gapc_scatter_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct ScatterF16<'a> {
+    /// `[n_src][row_len]` f16.
+    pub src: &'a [u8],
+    /// `[n_src]` int32 destination rows (no negative wrap-around).
+    pub idx: &'a [u8],
+    pub n_src: u32,
+    pub n_rows: u32,
+    pub row_len: u32,
+    pub kind: ScatterKind,
+}
+
+/// `y[idx[i]] (op)= src[i]` for i in index order into `y` (`[n_rows][row_len]`,
+/// read-modify-write). This call owns the destination rows of `split` and
+/// scans every source in order, so duplicates combine in the same order
+/// whatever the split. Out-of-range indices are skipped; returns whether
+/// any was met (every call sees all of them).
+pub fn scatter_f16(a: &ScatterF16<'_>, y: &mut [u8], split: Split) -> Result<bool, Error> {
+    const K: &str = "scatter_f16";
+    check::operand(K, "src", rows_bytes(K, a.n_src, a.row_len)?, a.src.len())?;
+    check::operand(K, "idx", check::bytes(K, a.n_src as usize, 4)?, a.idx.len())?;
+    check::operand(K, "y", rows_bytes(K, a.n_rows, a.row_len)?, y.len())?;
+    let own = split.range(a.n_rows as usize);
+    let len = a.row_len as usize;
+    let mut bad = false;
+    for i in 0..a.n_src as usize {
+        let d = i32::load(a.idx, i).unwrap_or(-1);
+        if d < 0 || d as u32 >= a.n_rows {
+            bad = true;
+            continue;
+        }
+        let d = d as usize;
+        if !own.contains(&d) {
+            continue;
+        }
+        for j in 0..len {
+            let (s, old) = (f16_at(a.src, i * len + j), f16_at(y, d * len + j));
+            let v = match a.kind {
+                ScatterKind::Add => add_f16(old, s),
+                ScatterKind::Max if f16_to_f32(s) > f16_to_f32(old) => s,
+                ScatterKind::Max => old,
+            };
+            put16(y, d * len + j, v.0);
+        }
+    }
+    Ok(bad)
+}
+
+// ---------------------------------------------------------- elementwise ----
+
+/// Elementwise operations (runtime-c `gapc_ew_op_t`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EwOp {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Exp,
+    Sigmoid,
+    Tanh,
+    Rsqrt,
+    Recip,
+}
+
+impl EwOp {
+    pub fn is_binary(self) -> bool {
+        matches!(self, EwOp::Add | EwOp::Sub | EwOp::Mul | EwOp::Div)
+    }
+
+    /// The op on f16 operands (`b` ignored by unary ops).
+    pub fn apply_f16(self, a: F16, b: F16) -> F16 {
+        match self {
+            EwOp::Add => add_f16(a, b),
+            EwOp::Sub => sub_f16(a, b),
+            EwOp::Mul => mul_f16(a, b),
+            EwOp::Div => div_f16(a, b),
+            EwOp::Exp => exp_f16(a),
+            EwOp::Sigmoid => sigmoid_f16(a),
+            EwOp::Tanh => tanh_f16(a),
+            EwOp::Rsqrt => rsqrt_f16(a),
+            EwOp::Recip => recip_f16(a),
+        }
+    }
+
+    /// The op on bf16 operands (`b` ignored by unary ops).
+    pub fn apply_bf16(self, a: Bf16, b: Bf16) -> Bf16 {
+        match self {
+            EwOp::Add => add_bf16(a, b),
+            EwOp::Sub => sub_bf16(a, b),
+            EwOp::Mul => mul_bf16(a, b),
+            EwOp::Div => div_bf16(a, b),
+            EwOp::Exp => exp_bf16(a),
+            EwOp::Sigmoid => sigmoid_bf16(a),
+            EwOp::Tanh => tanh_bf16(a),
+            EwOp::Rsqrt => rsqrt_bf16(a),
+            EwOp::Recip => recip_bf16(a),
+        }
+    }
+}
+
+/// 16-bit float storage type (runtime-c `gapc_ftype_t`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum FloatType {
+    F16,
+    Bf16,
+}
+
+/// `y[i] = op(a[i], b[i % b_len])` or `op(a[i])` (runtime-c `gapc_elementwise_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct Elementwise<'a> {
+    pub a: Input<'a>,
+    /// Second operand of binary ops: `b_len` elements (0: `n` elements).
+    pub b: Option<&'a [u8]>,
+    pub n: u32,
+    pub b_len: u32,
+    pub op: EwOp,
+    pub ty: FloatType,
+}
+
+/// Elementwise op into `y` (`[n]`), storage-rounded per element; splits elements.
+pub fn elementwise(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "elementwise";
+    let total = rows_bytes(K, 1, a.n)?;
+    a.a.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    let binary = a.op.is_binary();
+    let b = match (binary, a.b) {
+        (true, Some(b)) => {
+            let b_elems = if a.b_len == 0 { a.n } else { a.b_len };
+            check::operand(K, "b", rows_bytes(K, 1, b_elems)?, b.len())?;
+            b
+        }
+        (true, None) => {
+            return Err(Error::Shape {
+                kernel: K,
+                what: "binary op without a second operand",
+            })
+        }
+        (false, _) => &[],
+    };
+    let b_len = a.b_len as usize;
+    for i in split.range(a.n as usize) {
+        let x = a.a.at16(y, i);
+        let bi = if b_len == 0 { i } else { i % b_len };
+        let bv = if binary {
+            u16::load(b, bi).unwrap_or(0)
+        } else {
+            0
+        };
+        let v = match a.ty {
+            FloatType::F16 => a.op.apply_f16(F16(x), F16(bv)).0,
+            FloatType::Bf16 => a.op.apply_bf16(Bf16(x), Bf16(bv)).0,
+        };
+        put16(y, i, v);
+    }
+    Ok(())
+}
