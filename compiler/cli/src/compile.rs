@@ -114,6 +114,29 @@ pub fn precisions_for_graph(g: &Graph, p: gapc_program::Precisions) -> gapc_prog
     out
 }
 
+/// A C identifier from a model path: the file stem with every other
+/// character replaced by '_' (and a leading '_' before a digit).
+pub fn net_name_of(model: &std::path::Path) -> String {
+    let stem = model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut s: String = stem
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() || s.starts_with(|c: char| c.is_ascii_digit()) {
+        s.insert(0, '_');
+    }
+    s
+}
+
 /// The budget table printed when `--max-*` limits are missed.
 pub fn render_budget_misses(misses: &[gapc_sim::BudgetMiss]) -> String {
     use std::fmt::Write;

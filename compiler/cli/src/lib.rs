@@ -10,3 +10,4 @@ pub mod load;
 pub mod output;
 pub mod quantize;
 pub mod run;
+pub mod verify;

@@ -114,11 +114,50 @@ struct CompileArgs {
     dump_after: Option<String>,
     #[command(flatten)]
     sim: SimArgs,
-    /// Quantization: with --calib, precisions come from calibrated PTQ (and
-    /// --precision/--policy overrides) instead of the default policy.
+    /// Quantization: calibrated PTQ sets every node's precision (and
+    /// --precision/--policy override it). Without --calib, gapc calibrates on
+    /// 4 seeded random N(0,1) samples (fine for the schedule and the code,
+    /// not for accuracy: pass real data for that).
     #[command(flatten)]
     quant: gapc_cli::quantize::QuantFlags,
+    /// Code to write: `c` (OUT/c/: network.c/.h, memory_map.h, weights,
+    /// runtime-c copy, host and GAP SDK makefiles) or `none`.
+    #[arg(long, value_enum, default_value = "c")]
+    emit: EmitArg,
+    /// How the weights reach the device: a binary image (OUT/c/weights.bin,
+    /// copied by <net>_init) or C arrays compiled in (small models).
+    #[arg(long, value_enum, default_value = "binary")]
+    weights: WeightsArg,
+    /// C identifier prefix of the API (<net>_init/_run/_free); default: the
+    /// model file name made into an identifier.
+    #[arg(long, value_name = "IDENT")]
+    net_name: Option<String>,
+    /// Build the emitted C on the host (gcc, -Wall -Wextra -Werror), run it,
+    /// and require bit-exact outputs against the quantized reference
+    /// interpreter and a job log equal to the Program; again under
+    /// AddressSanitizer/UBSan. Needs gcc and make.
+    #[arg(long)]
+    verify: bool,
+    /// Inputs for --verify (.npz, first sample; default: one seeded random
+    /// N(0,1) sample).
+    #[arg(long, value_name = "FILE.npz", requires = "verify")]
+    verify_input: Option<PathBuf>,
 }
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum EmitArg {
+    C,
+    None,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum WeightsArg {
+    Binary,
+    CArrays,
+}
+
+/// Calibration used when `gapc compile` is given no --calib.
+const DEFAULT_COMPILE_CALIB: &str = "random:4";
 
 /// Simulation and budget flags (shared by `compile` and `simulate`).
 #[derive(clap::Args, Clone, Default)]
@@ -249,16 +288,21 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     let target = load_target(&a.target)?;
     let g = load_canonical(&a.model, &a.dims, Layout::Nhwc, &a.dump_after)?;
     compile::check_canonical(&g)?;
-    let precisions = if a.quant.calib.is_some() {
-        let (qg, _, ncal) = gapc_cli::quantize::quantize_graph(&g, &a.quant)?;
-        eprintln!("quantized with {ncal} calibration samples");
-        compile::precisions_for_graph(&g, gapc_quant::precisions(&qg))
-    } else {
-        if !a.quant.precision.is_empty() || a.quant.policy.is_some() {
-            bail!("--precision/--policy need --calib (quantization sets the precisions)");
-        }
-        gapc_program::Precisions::default_policy_for(&g, &target)
-    };
+    let mut quant = a.quant.clone();
+    if quant.calib.is_none() {
+        eprintln!(
+            "note: no --calib: calibrating on {DEFAULT_COMPILE_CALIB} (seeded N(0,1) inputs); \
+             pass --calib FILE.npz for representative activation ranges"
+        );
+        quant.calib = Some(DEFAULT_COMPILE_CALIB.into());
+    }
+    if !target.fp16_available() && quant.precision.is_empty() && quant.policy.is_none() {
+        // No FPU: the int8 policy (what Precisions::default_policy_for picks).
+        quant.precision.push("*=int8".into());
+    }
+    let (qg, _, ncal) = gapc_cli::quantize::quantize_graph(&g, &quant)?;
+    eprintln!("quantized with {ncal} calibration samples");
+    let precisions = compile::precisions_for_graph(&g, gapc_quant::precisions(&qg));
     let opts = gapc_plan::PlanOptions {
         engine_overrides: compile::parse_engine_overrides(&a.engines)?,
         l1_usable: a
@@ -276,10 +320,22 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             .as_deref()
             .map(compile::parse_bytes)
             .transpose()?,
+        // NE16 runs a layer only where it computes the quantized layer exactly.
+        ne16_inexact: g
+            .order()
+            .iter()
+            .filter(|&&n| matches!(qg.nodes.get(n), Some(gapc_quant::NodeQuant::Linear { .. })))
+            .filter_map(|&n| {
+                gapc_codegen::ne16_exact(&qg, n)
+                    .err()
+                    .map(|why| (g.node(n).name.clone(), why))
+            })
+            .collect(),
     };
-    let program = gapc_plan::plan(&g, &precisions, &target, &opts)
+    let planned = gapc_plan::plan_full(&g, &precisions, &target, &opts)
         .with_context(|| format!("cannot plan '{}' for {}", a.model.display(), a.target))?;
-    if let Err(errors) = gapc_program::validate_program(&program, &target) {
+    let program = &planned.program;
+    if let Err(errors) = gapc_program::validate_program(program, &target) {
         let list: Vec<String> = errors.iter().take(10).map(|e| format!("  {e}")).collect();
         bail!(
             "internal error (gapc bug): the planned Program is invalid ({} problems):\n{}",
@@ -302,7 +358,7 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         trace,
         ..gapc_sim::SimOptions::default()
     };
-    let report = gapc_sim::simulate(&program, &target, &sim_opts).map_err(|e| {
+    let report = gapc_sim::simulate(program, &target, &sim_opts).map_err(|e| {
         anyhow::anyhow!("internal error (gapc bug): the simulator rejects the planned Program: {e}")
     })?;
     let recorded = compile::Recorded {
@@ -313,16 +369,16 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         l1_usable: a.l1_usable.clone(),
         l2_usable: a.l2_usable.clone(),
         l3_bytes: a.l3_bytes.clone(),
-        quant: a.quant.calib.is_some().then(|| a.quant.clone()),
+        quant: Some(quant.clone()),
     };
-    let files = vec![
+    let mut files = vec![
         (
             PathBuf::from("program.txt"),
-            gapc_program::print_program(&program).into_bytes(),
+            gapc_program::print_program(program).into_bytes(),
         ),
         (
             PathBuf::from("memory_map.json"),
-            serde_json::to_vec_pretty(&compile::memory_map(&program))?,
+            serde_json::to_vec_pretty(&compile::memory_map(program))?,
         ),
         (PathBuf::from("report.json"), report.to_json().into_bytes()),
         (
@@ -338,12 +394,71 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             serde_json::to_vec_pretty(&recorded)?,
         ),
     ];
+    let mut code = Vec::new();
+    if a.emit == EmitArg::C {
+        let net = match &a.net_name {
+            Some(n) => n.clone(),
+            None => gapc_cli::compile::net_name_of(&a.model),
+        };
+        let mut eo = gapc_codegen::EmitOptions::new(
+            &net,
+            match a.weights {
+                WeightsArg::Binary => gapc_codegen::WeightsMode::Binary,
+                WeightsArg::CArrays => gapc_codegen::WeightsMode::CArrays,
+            },
+        );
+        // A kernel the runtime lacks is emitted as a stub that aborts naming
+        // the job; --verify then fails on it, plain compiles say so below.
+        eo.unknown_weights = gapc_codegen::UnknownWeights::Error;
+        code = gapc_codegen::emit_c(program, &planned.graph, Some(&qg), &eo)
+            .context("code generation failed")?;
+        files.extend(
+            code.iter()
+                .map(|(p, b)| (PathBuf::from("c").join(p), b.clone())),
+        );
+    }
     output::write_files_atomically(&a.out, &files)?;
-    print_summary(&a.model.display().to_string(), &program, &report);
+    print_summary(&a.model.display().to_string(), program, &report);
     eprintln!(
-        "wrote {}/{{report.json,report.md,trace.json,memory_map.json,program.txt}}",
-        a.out.display()
+        "wrote {}/{{report.json,report.md,trace.json,memory_map.json,program.txt{}}}",
+        a.out.display(),
+        if a.emit == EmitArg::C { ",c/" } else { "" }
     );
+    if a.emit == EmitArg::C {
+        let stubs = gapc_codegen::stubbed_jobs(&code);
+        if stubs > 0 {
+            eprintln!(
+                "warning: {stubs} kernel jobs have no runtime-c implementation yet and abort \
+                 when reached (see {}/c/kernels_missing.c)",
+                a.out.display()
+            );
+        }
+    }
+    if a.verify {
+        if a.emit != EmitArg::C {
+            bail!("--verify needs --emit c");
+        }
+        let inputs = match &a.verify_input {
+            Some(f) => gapc_cli::quantize::read_samples(&g, f)?
+                .into_iter()
+                .next()
+                .with_context(|| format!("'{}' holds no sample", f.display()))?,
+            None => gapc_quant::random_samples(&g, 1)?
+                .into_iter()
+                .next()
+                .context("no random sample")?,
+        };
+        eprintln!("verifying: building OUT/c on the host and running it against the quantized reference...");
+        let v = gapc_cli::verify::verify(program, &qg, &code, &inputs, true)
+            .context("--verify failed")?;
+        println!(
+            "verified: {} outputs bit-exact with the quantized reference ({} bytes), job log equal to the Program ({} jobs), builds: {}",
+            v.outputs.len(),
+            v.outputs.iter().map(|o| o.1).sum::<usize>(),
+            v.jobs,
+            v.builds.join(", ")
+        );
+    }
     check_budgets(&report, &a.sim)
 }
 
@@ -436,6 +551,12 @@ fn cmd_simulate(dir: PathBuf, sim: SimArgs) -> Result<ExitCode> {
             weight_bits: 8,
             observer: "minmax".into(),
         }),
+        // Re-simulation rewrites the reports only; OUT/c is left as compiled.
+        emit: EmitArg::None,
+        weights: WeightsArg::Binary,
+        net_name: None,
+        verify: false,
+        verify_input: None,
     };
     cmd_compile(args)
 }

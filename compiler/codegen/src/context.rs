@@ -2,8 +2,9 @@
 //! buffers, I/O bindings and jobs, with every number precomputed here so the
 //! templates only format.
 
-use crate::kernels::{self, KernelCall};
+use crate::kernels::{self, KernelCall, Region};
 use crate::names::{c_string_text, comment_text, unique_identifiers};
+use crate::numbers::Numbers;
 use crate::weights::Blob;
 use crate::{CodegenError, EmitOptions, WeightsMode};
 use gapc_ir::Graph;
@@ -85,6 +86,8 @@ pub struct JobCtx {
     pub wait: Option<WaitCtx>,
     pub ne16_slot: u32,
     pub kernel: Option<KernelCall>,
+    /// NE16 waits: input regions to shift back (the last job reading them is done).
+    pub unshift: Vec<Region>,
 }
 
 #[derive(Serialize)]
@@ -147,9 +150,42 @@ fn bad_job(j: usize, reason: impl Into<String>) -> CodegenError {
     }
 }
 
+/// Overlap of two regions of the same level.
+fn overlaps(a: &Region, b: &Region) -> bool {
+    a.level == b.level && a.offset < b.offset + b.bytes && b.offset < a.offset + a.bytes
+}
+
+/// Regions a job reads or writes, for the check that nothing touches an
+/// NE16 input while it is shifted.
+fn job_regions(p: &Program, job: &Job) -> Vec<Region> {
+    let at = |a: gapc_program::Addr, bytes: u64| {
+        p.buffers.get(a.buffer).map(|b| Region {
+            level: level_name(b.level),
+            offset: b.offset + a.offset,
+            bytes,
+        })
+    };
+    match job {
+        Job::Dma(d) => {
+            let span = |stride: u64| (d.rows.max(1) - 1) * stride + d.row_bytes();
+            [at(d.src, span(d.src_stride)), at(d.dst, span(d.dst_stride))]
+                .into_iter()
+                .flatten()
+                .collect()
+        }
+        Job::Kernel(k) => k
+            .operands
+            .iter()
+            .filter_map(|o| at(o.addr, o.span_bytes()))
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
 pub fn build(
     p: &Program,
     g: &Graph,
+    numbers: Option<&Numbers>,
     opts: &EmitOptions,
     blob: &Blob,
 ) -> Result<Context, CodegenError> {
@@ -233,8 +269,28 @@ pub fn build(
     let mut missing: BTreeMap<String, &'static str> = BTreeMap::new();
     let mut max_channels = 1;
     let mut uses_l3 = false;
+    // Shifted NE16 input regions and the slots still reading each.
+    let mut shifted: Vec<(Region, Vec<u32>)> = Vec::new();
     for (id, job) in p.jobs.iter() {
         let index = id.index();
+        let own_shift = match job {
+            Job::Kernel(k) if k.engine == gapc_program::Engine::Ne16 => true,
+            _ => false,
+        };
+        if !own_shift {
+            for r in job_regions(p, job) {
+                if let Some((s, _)) = shifted.iter().find(|(s, _)| overlaps(s, &r)) {
+                    return Err(bad_job(
+                        index,
+                        format!(
+                            "touches {}@{:#x} while an NE16 job reads it as uint8 \
+                             (the int8 -> uint8 shift cannot be emitted)",
+                            s.level, s.offset
+                        ),
+                    ));
+                }
+            }
+        }
         let text = comment_text(&gapc_program::job_line(p, job));
         let mut j = JobCtx {
             index,
@@ -244,6 +300,7 @@ pub fn build(
             wait: None,
             ne16_slot: 0,
             kernel: None,
+            unshift: Vec::new(),
         };
         match job {
             Job::Dma(d) => {
@@ -330,12 +387,39 @@ pub fn build(
             Job::Ne16Wait { slot } => {
                 j.kind = "ne16-wait";
                 j.ne16_slot = *slot;
+                for (r, slots) in shifted.iter_mut() {
+                    slots.retain(|s| s != slot);
+                    if slots.is_empty() {
+                        j.unshift.push(r.clone());
+                    }
+                }
+                shifted.retain(|(_, slots)| !slots.is_empty());
             }
             Job::Barrier => j.kind = "barrier",
             Job::Kernel(k) => {
                 j.kind = "kernel";
-                let mut call = kernels::plan_call(p, g, k);
+                let mut call = kernels::plan_call(p, g, numbers, k);
                 call.reason = c_string_text(&call.reason);
+                if let Some(r) = call.ne16_shift.clone() {
+                    let slot = k.ne16_slot.unwrap_or(0);
+                    match shifted.iter_mut().find(|(s, _)| overlaps(s, &r)) {
+                        // Already shifted for a job still running: share it.
+                        Some((s, slots)) if *s == r => {
+                            slots.push(slot);
+                            call.ne16_shift = None;
+                        }
+                        Some((s, _)) => {
+                            return Err(bad_job(
+                                index,
+                                format!(
+                                    "NE16 input {}@{:#x}+{:#x} partly overlaps another shifted input {}@{:#x}+{:#x}",
+                                    r.level, r.offset, r.bytes, s.level, s.offset, s.bytes
+                                ),
+                            ))
+                        }
+                        None => shifted.push((r, vec![slot])),
+                    }
+                }
                 if call.call == "missing" {
                     missing.insert(call.missing_fn.clone(), k.kernel.name());
                 }

@@ -3,8 +3,10 @@
 //! the graph node's attributes), or a named stub when the runtime has no
 //! function for it yet. The C spelling lives in `templates/c/network.c.tera`.
 
+use crate::numbers::{output_clip, ConvertNumbers, Numbers};
 use gapc_ir::{DType, Graph, Op};
 use gapc_program::{Access, Kernel, KernelKind, OperandRole, Program};
+use gapc_quant::NodeQuant;
 use serde::Serialize;
 
 /// Kernels that have a runtime-c function and the op variants they cover
@@ -164,6 +166,79 @@ pub struct KernelCall {
     pub reason: String,
     /// Output channels whose parameters the helpers convert.
     pub channels: u64,
+    /// NE16 jobs on int8 data: the input tile is fed as `q + 128` (XOR 0x80
+    /// in place before the job, undone after its wait).
+    pub ne16_shift: Option<Region>,
+    /// Requantizer tables emitted as static arrays before the call.
+    pub tables: Vec<RequantTable>,
+}
+
+/// A byte region of L1/L2.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Region {
+    pub level: &'static str,
+    pub offset: u64,
+    pub bytes: u64,
+}
+
+/// A `static const gapc_requant_t <name>[]`.
+#[derive(Serialize)]
+pub struct RequantTable {
+    pub name: String,
+    pub rows: Vec<RequantRow>,
+}
+
+#[derive(Serialize)]
+pub struct RequantRow {
+    pub scale: u32,
+    pub shift: u8,
+    pub zero_point: i32,
+    pub qmin: i32,
+    pub qmax: i32,
+}
+
+impl RequantRow {
+    fn of(r: &gapc_numerics::int8::Requant) -> RequantRow {
+        RequantRow {
+            scale: r.mult.scale,
+            shift: r.mult.shift,
+            zero_point: r.zero_point,
+            qmin: r.qmin,
+            qmax: r.qmax,
+        }
+    }
+}
+
+/// The int8 numbers of a conv/linear job: (input zero point, output zero
+/// point, qmin, qmax). Without the quantizer's tables (schedule-only builds)
+/// zero points are 0 and the clip is the full int8 range.
+fn linear_numbers(numbers: Option<&Numbers>, k: &Kernel) -> Result<(i32, i32, i32, i32), String> {
+    let Some(num) = numbers else {
+        return Ok((0, 0, -128, 127));
+    };
+    let q = num.node(k.node)?;
+    let NodeQuant::Linear { zp_in, .. } = q else {
+        return Err("the quantizer did not make this node an int8 conv/linear".into());
+    };
+    let (zo, lo, hi) = output_clip(q).ok_or("no requantizer")?;
+    Ok((*zp_in, zo, lo, hi))
+}
+
+/// A C float literal that is exact: the bits through `gapc_f32_from_bits`.
+fn f32_bits(name: &'static str, v: f32) -> Field {
+    Field {
+        name,
+        kind: "f32",
+        ctype: "",
+        level: "",
+        offset: 0,
+        value: format!("{:#010x}", v.to_bits()),
+        count: 0,
+    }
+}
+
+fn sint(name: &'static str, v: i64) -> Field {
+    sym(name, &v.to_string())
 }
 
 pub fn missing_fn_name(k: KernelKind) -> String {
@@ -246,7 +321,7 @@ fn rows_cols(o: &Op_) -> Option<(u64, u64)> {
     Some((rest.iter().product(), *last))
 }
 
-pub fn plan_call(p: &Program, g: &Graph, k: &Kernel) -> KernelCall {
+pub fn plan_call(p: &Program, g: &Graph, numbers: Option<&Numbers>, k: &Kernel) -> KernelCall {
     let mut call = KernelCall {
         call: "missing",
         args_type: "",
@@ -260,12 +335,14 @@ pub fn plan_call(p: &Program, g: &Graph, k: &Kernel) -> KernelCall {
         missing_fn: missing_fn_name(k.kernel),
         reason: String::new(),
         channels: 0,
+        ne16_shift: None,
+        tables: Vec::new(),
     };
     if k.engine == gapc_program::Engine::Alias {
         call.call = "alias";
         return call;
     }
-    match map(p, g, k, &mut call) {
+    match map(p, g, numbers, k, &mut call) {
         Ok(()) => {}
         Err(reason) => {
             call.call = "missing";
@@ -276,7 +353,13 @@ pub fn plan_call(p: &Program, g: &Graph, k: &Kernel) -> KernelCall {
     call
 }
 
-fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), String> {
+fn map(
+    p: &Program,
+    g: &Graph,
+    numbers: Option<&Numbers>,
+    k: &Kernel,
+    c: &mut KernelCall,
+) -> Result<(), String> {
     let op = if g.is_live(k.node) {
         Some(&g.node(k.node).op)
     } else {
@@ -317,9 +400,12 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 "GAPC_NE16_OUT_S8"
             };
             let pad = k.geometry.pad;
+            let (zp_in, _, _, _) = linear_numbers(numbers, k)?;
+            let w_stride = w.shape.get(1).copied().unwrap_or(0);
             c.call = "ne16";
             c.args_type = "gapc_ne16_job_t";
             c.channels = oc;
+            c.ne16_shift = ne16_shift(&x, ih * iw * ic);
             c.fields = vec![
                 sym("mode", mode),
                 ptr("in", "const uint8_t", x.level, x.offset),
@@ -337,7 +423,8 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 int("pad_left", pad[1]),
                 int("pad_bottom", pad[2]),
                 int("pad_right", pad[3]),
-                int("pad_value", 0),
+                int("pad_value", ne16_pad(x.dtype, zp_in)),
+                int("w_stride", w_stride),
             ];
         }
         KernelKind::Ne16Linear => {
@@ -352,10 +439,13 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             } else {
                 "GAPC_NE16_OUT_S8"
             };
+            let w_stride = w.shape.get(1).copied().unwrap_or(0);
             c.call = "ne16";
             c.args_type = "gapc_ne16_job_t";
             c.channels = n;
+            c.ne16_shift = ne16_shift(&x, kk);
             c.fields = vec![
+                int("w_stride", w_stride),
                 sym("mode", "GAPC_NE16_LINEAR"),
                 ptr("in", "const uint8_t", x.level, x.offset),
                 ptr("w", "const int8_t", w.level, w.offset),
@@ -379,6 +469,8 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             };
             let (it, ot) = int8_types(&x, &y)?;
             let pad = k.geometry.pad;
+            let (zp_in, zo, lo, hi) = linear_numbers(numbers, k)?;
+            let rq_args = format!("{zo}, {lo}, {hi}");
             c.call = "fork";
             c.args_type = "gapc_conv_i8_args_t";
             c.entry = "gapc_conv_i8";
@@ -387,7 +479,7 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 ptr("in", "const void", x.level, x.offset),
                 ptr("w", "const int8_t", w.level, w.offset),
                 helper("bias", "gapc_cg_bias", par.level, par.offset, oc, ""),
-                helper("rq", "gapc_cg_requant", par.level, par.offset, oc, ot),
+                helper("rq", "gapc_cg_requant", par.level, par.offset, oc, &rq_args),
                 ptr("out", "void", y.level, y.offset),
                 int("in_h", ih),
                 int("in_w", iw),
@@ -404,7 +496,7 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 int("pad_top", pad[0]),
                 int("pad_left", pad[1]),
                 int("groups", a.group as u64),
-                int("pad_value", 0),
+                sint("pad_value", i64::from(zp_in)),
                 sym("in_type", it),
                 sym("out_type", ot),
             ];
@@ -414,6 +506,8 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
             let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
             let (_, n) = rows_cols(&y).ok_or("output is not contiguous")?;
             let (it, ot) = int8_types(&x, &y)?;
+            let (_, zo, lo, hi) = linear_numbers(numbers, k)?;
+            let rq_args = format!("{zo}, {lo}, {hi}");
             c.call = "fork";
             c.args_type = "gapc_fc_i8_args_t";
             c.entry = "gapc_fc_i8";
@@ -422,7 +516,7 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 ptr("in", "const void", x.level, x.offset),
                 ptr("w", "const int8_t", w.level, w.offset),
                 helper("bias", "gapc_cg_bias", par.level, par.offset, n, ""),
-                helper("rq", "gapc_cg_requant", par.level, par.offset, n, ot),
+                helper("rq", "gapc_cg_requant", par.level, par.offset, n, &rq_args),
                 ptr("out", "void", y.level, y.offset),
                 int("m", m),
                 int("k", kk),
@@ -433,17 +527,31 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
         }
         KernelKind::ClusterPoolInt8 => {
             let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
-            let Some(Op::MaxPool(a)) = op else {
-                return Err(format!(
-                    "{op_name} (only MaxPool has a kernel without requantization parameters)"
-                ));
-            };
             let (ih, iw, ch) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
             let (oh, ow, _) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
             if x.dtype != DType::I8 || y.dtype != DType::I8 {
                 return Err("pool operands are not int8".into());
             }
             let pad = k.geometry.pad;
+            let (kernel, strides, include_pad, avg) = match op {
+                Some(Op::MaxPool(a)) => (a.kernel, a.strides, false, false),
+                Some(Op::AveragePool(a)) => {
+                    if a.ceil_mode {
+                        return Err("average pool with ceil_mode".into());
+                    }
+                    (a.kernel, a.strides, a.count_include_pad, true)
+                }
+                Some(Op::GlobalAveragePool { .. }) => {
+                    let full = in_full_hw(g, k);
+                    if full != Some((ih, iw)) {
+                        return Err(format!(
+                            "global average pool over a {ih}x{iw} tile of a {full:?} input"
+                        ));
+                    }
+                    ([ih as usize, iw as usize], [1, 1], false, true)
+                }
+                _ => return Err(format!("{op_name} on the int8 pool kernel")),
+            };
             c.call = "fork";
             c.args_type = "gapc_pool_i8_args_t";
             c.entry = "gapc_pool_i8";
@@ -455,13 +563,126 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
                 int("c", ch),
                 int("out_h", oh),
                 int("out_w", ow),
-                int("k_h", a.kernel[0] as u64),
-                int("k_w", a.kernel[1] as u64),
-                int("stride_h", a.strides[0] as u64),
-                int("stride_w", a.strides[1] as u64),
+                int("k_h", kernel[0] as u64),
+                int("k_w", kernel[1] as u64),
+                int("stride_h", strides[0] as u64),
+                int("stride_w", strides[1] as u64),
                 int("pad_top", pad[0]),
                 int("pad_left", pad[1]),
-                sym("kind", "GAPC_POOL_MAX"),
+                sym(
+                    "kind",
+                    if avg {
+                        "GAPC_POOL_AVG"
+                    } else {
+                        "GAPC_POOL_MAX"
+                    },
+                ),
+            ];
+            if avg {
+                let num = numbers.ok_or("average pool needs the quantizer's parameters")?;
+                let NodeQuant::AvgPool { zp_in, by_count } = num.node(k.node)? else {
+                    return Err("the quantizer did not make this pool int8".into());
+                };
+                let window = (kernel[0] * kernel[1]) as u32;
+                let any = by_count.values().next().ok_or("no reciprocal table")?;
+                // Block-scoped in the emitted statement: one name suffices.
+                let name = "gapc_rq".to_string();
+                c.fields.push(sint("zp_in", i64::from(*zp_in)));
+                if include_pad {
+                    let r = by_count
+                        .get(&window)
+                        .ok_or("no reciprocal for the full window")?;
+                    c.tables.push(RequantTable {
+                        name: name.clone(),
+                        rows: vec![RequantRow::of(r)],
+                    });
+                    c.fields.push(sym("rq", &name));
+                } else {
+                    // Indexed by the in-bounds count; counts that cannot occur
+                    // hold a valid requantizer so the table is total.
+                    let rows = (0..=window)
+                        .map(|n| RequantRow::of(by_count.get(&n).unwrap_or(any)))
+                        .collect();
+                    c.tables.push(RequantTable {
+                        name: name.clone(),
+                        rows,
+                    });
+                    c.fields.push(sym("rq_by_count", &name));
+                }
+            }
+        }
+        KernelKind::ClusterAddInt8 => {
+            let (a, b, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Input(1))?,
+                need(OperandRole::Output(0))?,
+            );
+            let (m, n) = rows_cols(&y).ok_or("output is not contiguous")?;
+            if rows_cols(&a) != Some((m, n)) || rows_cols(&b) != Some((m, n)) {
+                return Err(
+                    "add operands differ in shape (broadcasting add is not emitted)".into(),
+                );
+            }
+            if [a.dtype, b.dtype, y.dtype] != [DType::I8; 3] {
+                return Err("add operands are not int8".into());
+            }
+            let num = numbers.ok_or("an int8 add needs the quantizer's parameters")?;
+            let NodeQuant::Add(q) = num.node(k.node)? else {
+                return Err("the quantizer did not make this add int8".into());
+            };
+            c.call = "fork";
+            c.args_type = "gapc_add_i8_args_t";
+            c.entry = "gapc_add_i8_kernel";
+            c.fields = vec![
+                ptr("a", "const int8_t", a.level, a.offset),
+                ptr("b", "const int8_t", b.level, b.offset),
+                ptr("out", "int8_t", y.level, y.offset),
+                int("n", m * n),
+                int("p.scale_a", u64::from(q.scale_a)),
+                int("p.scale_b", u64::from(q.scale_b)),
+                int("p.shift", u64::from(q.shift)),
+                sint("p.zero_a", i64::from(q.zero_a)),
+                sint("p.zero_b", i64::from(q.zero_b)),
+                sint("p.zero_out", i64::from(q.zero_out)),
+                sint("p.qmin", i64::from(q.qmin)),
+                sint("p.qmax", i64::from(q.qmax)),
+            ];
+        }
+        KernelKind::Convert => {
+            let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
+            let n: u64 = x.shape.iter().product();
+            let elem_x = x.dtype.size_bytes() as u64;
+            let elem_y = y.dtype.size_bytes() as u64;
+            if n != y.shape.iter().product::<u64>()
+                || !contiguous(x.shape, x.strides, elem_x)
+                || !contiguous(y.shape, y.strides, elem_y)
+            {
+                return Err("conversion of a non-contiguous tile".into());
+            }
+            let conv = match numbers {
+                Some(num) => num.convert(k.node, x.dtype, y.dtype)?,
+                None => return Err("a conversion needs the quantizer's parameters".into()),
+            };
+            let kind = convert_kind(x.dtype, y.dtype)?;
+            let (scale, inv_scale, zp) = match conv {
+                ConvertNumbers::Quantize {
+                    inv_scale,
+                    zero_point,
+                } => (0.0, inv_scale, zero_point),
+                ConvertNumbers::Dequantize { scale, zero_point } => (scale, 0.0, zero_point),
+                ConvertNumbers::Float => (0.0, 0.0, 0),
+            };
+            c.call = "fork";
+            c.args_type = "gapc_convert_args_t";
+            c.entry = "gapc_convert";
+            c.fields = vec![
+                ptr("x", "const void", x.level, x.offset),
+                ptr("y", "void", y.level, y.offset),
+                int("n", n),
+                sym("kind", kind),
+                f32_bits("scale", scale),
+                f32_bits("inv_scale", inv_scale),
+                sint("zero_point", i64::from(zp)),
             ];
         }
         KernelKind::ClusterSoftmaxF16 => {
@@ -498,6 +719,52 @@ fn map(p: &Program, g: &Graph, k: &Kernel, c: &mut KernelCall) -> Result<(), Str
         }
     }
     Ok(())
+}
+
+/// The runtime conversion between two storage types.
+fn convert_kind(from: DType, to: DType) -> Result<&'static str, String> {
+    Ok(match (from, to) {
+        (DType::I8, DType::F16) => "GAPC_CVT_I8_TO_F16",
+        (DType::U8, DType::F16) => "GAPC_CVT_U8_TO_F16",
+        (DType::F16, DType::I8) => "GAPC_CVT_F16_TO_I8",
+        (DType::F16, DType::U8) => "GAPC_CVT_F16_TO_U8",
+        (DType::I8, DType::BF16) => "GAPC_CVT_I8_TO_BF16",
+        (DType::BF16, DType::I8) => "GAPC_CVT_BF16_TO_I8",
+        (DType::F32, DType::F16) => "GAPC_CVT_F32_TO_F16",
+        (DType::F16, DType::F32) => "GAPC_CVT_F16_TO_F32",
+        (DType::F32, DType::BF16) => "GAPC_CVT_F32_TO_BF16",
+        (DType::BF16, DType::F32) => "GAPC_CVT_BF16_TO_F32",
+        (DType::F16, DType::BF16) => "GAPC_CVT_F16_TO_BF16",
+        (DType::BF16, DType::F16) => "GAPC_CVT_BF16_TO_F16",
+        (DType::F32, DType::I8) => "GAPC_CVT_F32_TO_I8",
+        (DType::I8, DType::F32) => "GAPC_CVT_I8_TO_F32",
+        (f, t) => return Err(format!("no runtime conversion {f} -> {t}")),
+    })
+}
+
+/// NE16 reads uint8: an int8 input tile is shifted in place (`q + 128`).
+fn ne16_shift(x: &Op_, bytes: u64) -> Option<Region> {
+    (x.dtype == DType::I8).then_some(Region {
+        level: x.level,
+        offset: x.offset,
+        bytes,
+    })
+}
+
+/// NE16 pad value: the input zero point in the representation NE16 reads.
+fn ne16_pad(d: DType, zp_in: i32) -> u64 {
+    let v = if d == DType::I8 { zp_in + 128 } else { zp_in };
+    v.clamp(0, 255) as u64
+}
+
+/// Spatial dims of the full input 0 of the job's node (NHWC).
+fn in_full_hw(g: &Graph, k: &Kernel) -> Option<(u64, u64)> {
+    let v = g.node(k.node).input(0)?;
+    let d = g.value(v).ty.shape.static_dims()?;
+    match d.as_slice() {
+        [_, h, w, _] => Some((*h as u64, *w as u64)),
+        _ => None,
+    }
 }
 
 /// Transposes and same-order copies as one strided N-d copy: for every output

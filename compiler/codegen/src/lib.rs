@@ -8,17 +8,23 @@
 //! log can be compared line by line with the Program.
 
 mod context;
+pub mod host;
+pub mod joblog;
 mod kernels;
 mod names;
+mod numbers;
 mod render;
+mod runtime;
 mod weights;
 
 use gapc_ir::Graph;
 use gapc_program::Program;
+use gapc_quant::QuantizedGraph;
 use std::path::PathBuf;
 
 pub use context::MAX_OPERAND_RANK;
 pub use kernels::{mapped_kernels, MappedKernel};
+pub use numbers::ne16_exact;
 
 /// How constant data reaches the device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,24 +92,52 @@ pub enum CodegenError {
     UnsupportedJob { job: String, reason: String },
     #[error("buffer {buffer}: {reason} (gapc bug: invalid Program)")]
     BadBuffer { buffer: String, reason: String },
+    #[error("the quantized graph does not belong to this program: {0}")]
+    Quant(String),
     #[error("template '{name}': {message}")]
     Template { name: String, message: String },
     #[error("cannot read template directory '{path}': {message}")]
     TemplateDir { path: String, message: String },
 }
 
-/// Renders `program` (planned from `graph`) into the files of `OUT/c/`,
-/// as (relative path, contents) pairs in a fixed order. Deterministic.
+/// Kernel jobs emitted as aborting stubs in `files` (the output of
+/// [`emit_c`]): calls of `gapc_missing_*` in network.c.
+pub fn stubbed_jobs(files: &[(PathBuf, Vec<u8>)]) -> usize {
+    files
+        .iter()
+        .find(|(p, _)| p.as_os_str() == "network.c")
+        .map(|(_, b)| {
+            String::from_utf8_lossy(b)
+                .lines()
+                .filter(|l| l.trim_start().starts_with("gapc_missing_"))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+/// Renders `program` (planned from `graph`, the planner's graph with its
+/// conversions: `gapc_plan::Planned`) into the files of `OUT/c/`, as
+/// (relative path, contents) pairs in a fixed order. Deterministic.
+///
+/// `quant` is the quantized form of the canonical graph `graph` extends:
+/// it supplies the int8 weights, biases, requantizers, zero points and
+/// conversion scales. Without it only a schedule-only build is possible
+/// (`UnknownWeights::Zero`, kernels needing parameters become stubs).
 pub fn emit_c(
     program: &Program,
     graph: &Graph,
+    quant: Option<&QuantizedGraph>,
     opts: &EmitOptions,
 ) -> Result<Vec<(PathBuf, Vec<u8>)>, CodegenError> {
     if !names::is_c_identifier(&opts.net_name) {
         return Err(CodegenError::BadNetName(opts.net_name.clone()));
     }
-    let blob = weights::build_blob(program, graph, opts.unknown_weights)?;
-    let ctx = context::build(program, graph, opts, &blob)?;
+    let numbers = match quant {
+        Some(q) => Some(numbers::Numbers::new(q, graph).map_err(CodegenError::Quant)?),
+        None => None,
+    };
+    let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)?;
+    let ctx = context::build(program, graph, numbers.as_ref(), opts, &blob)?;
     let templates = render::Templates::load(opts.template_dir.as_deref())?;
     let mut files = Vec::new();
     for (path, template) in render::OUTPUTS {
@@ -114,6 +148,9 @@ pub fn emit_c(
     }
     if opts.weights == WeightsMode::Binary {
         files.push((PathBuf::from("weights.bin"), blob.bytes.clone()));
+    }
+    for (path, text) in runtime::FILES {
+        files.push((PathBuf::from(path), text.as_bytes().to_vec()));
     }
     Ok(files)
 }

@@ -7,9 +7,11 @@
 //! float constant, requantization parameters — is the quantizer's output and
 //! is an error (or zeros, when asked for a schedule-only build).
 
+use crate::numbers::Numbers;
 use crate::{CodegenError, UnknownWeights};
-use gapc_ir::{DType, Data, Graph, Tensor};
-use gapc_program::{BufferId, BufferKind, Program};
+use gapc_ir::{DType, Data, Graph, NodeId, Tensor};
+use gapc_program::{BufferId, BufferKind, KernelKind, Program};
+use std::collections::BTreeMap;
 
 /// Alignment of each buffer's bytes inside the blob.
 pub const BLOB_ALIGN: u64 = 8;
@@ -27,16 +29,38 @@ pub struct Blob {
     pub entries: Vec<BlobEntry>,
 }
 
-pub fn build_blob(p: &Program, g: &Graph, unknown: UnknownWeights) -> Result<Blob, CodegenError> {
+pub fn build_blob(
+    p: &Program,
+    g: &Graph,
+    numbers: Option<&Numbers>,
+    unknown: UnknownWeights,
+) -> Result<Blob, CodegenError> {
     let mut blob = Blob {
         bytes: Vec::new(),
         entries: Vec::new(),
     };
+    let kernel_of: BTreeMap<NodeId, KernelKind> = p
+        .layers
+        .values()
+        .filter_map(|l| Some((*l.nodes.first()?, l.kernel?)))
+        .collect();
     for (id, b) in p.buffers.iter() {
         if b.kind != BufferKind::Weights {
             continue;
         }
-        let data = match constant_bytes(g, b.value, b.dtype) {
+        let bytes = match (b.packed_for, numbers) {
+            (Some((n, role)), Some(num)) => match kernel_of.get(&n) {
+                Some(&k) => num
+                    .packed_bytes(n, role, k, b.bytes)
+                    .map_err(|e| format!("node '{}': {e}", g.node(n).name)),
+                None => Err(format!("node {n} has no layer")),
+            },
+            (Some(_), None) => {
+                Err("planner-packed data (weights/parameters) needs the quantizer's tables".into())
+            }
+            (None, _) => constant_bytes(g, b.value, b.dtype),
+        };
+        let data = match bytes {
             Ok(d) if d.len() as u64 == b.bytes => Ok(d),
             Ok(d) => Err(format!(
                 "the constant has {} bytes as {}, the buffer {}",

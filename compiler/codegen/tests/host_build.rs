@@ -45,9 +45,7 @@ fn schedule_only(net: &str, weights: WeightsMode) -> EmitOptions {
 }
 
 fn write_files(dir: &Path, files: &[(PathBuf, Vec<u8>)]) {
-    for (p, b) in files {
-        std::fs::write(dir.join(p), b).unwrap();
-    }
+    gapc_codegen::host::write_files(dir, files).unwrap();
 }
 
 fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
@@ -110,7 +108,7 @@ struct Run {
 fn build_and_run(name: &str, p: &Program, g: &Graph, mode: WeightsMode) -> Run {
     tool("gcc");
     tool("make");
-    let files = emit_c(p, g, &schedule_only("net", mode)).unwrap();
+    let files = emit_c(p, g, None, &schedule_only("net", mode)).unwrap();
     let dir = tempfile::Builder::new()
         .prefix(&format!("gapc-codegen-{name}-"))
         .tempdir()
@@ -221,7 +219,7 @@ fn thirdparty_cnn_host_build_logs_the_program() {
     // Its int8 -> fp16 Convert before the Softmax needs the dequantization
     // scale (quantizer output) and is a stub: the run must follow the Program
     // up to that job and stop there naming the kernel.
-    let files = emit_c(&p, &g, &schedule_only("net", WeightsMode::Binary)).unwrap();
+    let files = emit_c(&p, &g, None, &schedule_only("net", WeightsMode::Binary)).unwrap();
     let c = file(&files, "network.c");
     let stub = p
         .jobs
@@ -249,7 +247,7 @@ fn thirdparty_cnn_host_build_logs_the_program() {
 #[test]
 fn conv_headers_snapshot() {
     let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
-    let files = emit_c(&p, &g, &schedule_only("conv", WeightsMode::CArrays)).unwrap();
+    let files = emit_c(&p, &g, None, &schedule_only("conv", WeightsMode::CArrays)).unwrap();
     insta::assert_snapshot!("conv_network_h", file(&files, "network.h"));
     insta::assert_snapshot!("conv_memory_map_h", file(&files, "memory_map.h"));
 }
@@ -258,9 +256,9 @@ fn conv_headers_snapshot() {
 fn emit_is_deterministic() {
     let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
     for mode in [WeightsMode::CArrays, WeightsMode::Binary] {
-        let a = emit_c(&p, &g, &schedule_only("conv", mode)).unwrap();
+        let a = emit_c(&p, &g, None, &schedule_only("conv", mode)).unwrap();
         let (g2, p2) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
-        let b = emit_c(&p2, &g2, &schedule_only("conv", mode)).unwrap();
+        let b = emit_c(&p2, &g2, None, &schedule_only("conv", mode)).unwrap();
         assert_eq!(a, b);
     }
 }
@@ -271,7 +269,7 @@ fn one_statement_per_job_in_order() {
         "models/thirdparty/tf2onnx_cnn/model.onnx",
         &[("unk__617", 1)],
     );
-    let files = emit_c(&p, &g, &schedule_only("cnn", WeightsMode::CArrays)).unwrap();
+    let files = emit_c(&p, &g, None, &schedule_only("cnn", WeightsMode::CArrays)).unwrap();
     let c = file(&files, "network.c");
     let logged: Vec<String> = c
         .lines()
@@ -285,13 +283,13 @@ fn one_statement_per_job_in_order() {
 #[test]
 fn unknown_weights_are_an_error_naming_the_buffer() {
     let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
-    let err = emit_c(&p, &g, &EmitOptions::new("conv", WeightsMode::Binary)).unwrap_err();
+    let err = emit_c(&p, &g, None, &EmitOptions::new("conv", WeightsMode::Binary)).unwrap_err();
     match &err {
         CodegenError::UnknownWeights { name, .. } => assert!(name.contains("Conv_0"), "{err}"),
         other => panic!("unexpected error {other}"),
     }
     assert!(err.to_string().contains("quantize"), "{err}");
-    let bad = emit_c(&p, &g, &schedule_only("1net", WeightsMode::Binary)).unwrap_err();
+    let bad = emit_c(&p, &g, None, &schedule_only("1net", WeightsMode::Binary)).unwrap_err();
     assert!(matches!(bad, CodegenError::BadNetName(_)));
 }
 
@@ -308,7 +306,7 @@ fn template_directory_overrides_one_template() {
         template_dir: Some(dir.path().to_path_buf()),
         ..schedule_only("conv", WeightsMode::Binary)
     };
-    let files = emit_c(&p, &g, &opts).unwrap();
+    let files = emit_c(&p, &g, None, &opts).unwrap();
     assert_eq!(
         file(&files, "memory_map.h"),
         format!("/* conv: {} buffers */\n", p.buffers.len())

@@ -73,7 +73,7 @@ pub fn plan(
                     g.node(c.consumer).name
                 ),
             },
-            None => place::place(g, n, prec, t, &opts.engine_overrides),
+            None => place::place(g, n, prec, t, opts),
         };
         if is_alias(&node.op) {
             if let (Some(i), Some(&o)) = (node.input(0), node.outputs.first()) {
@@ -253,16 +253,21 @@ fn attempt(
     };
     // Home buffers.
     for (k, h) in homes {
-        let (name, value) = match k {
-            HomeKey::Value(v) => (g.value(*v).name.clone(), Some(*v)),
+        let (name, value, packed_for) = match k {
+            HomeKey::Value(v) => (g.value(*v).name.clone(), Some(*v), None),
             HomeKey::Packed(li, oi) => {
                 let m = &models[*li];
-                let what = if m.operands[*oi].role == OperandRole::Params {
+                let role = m.operands[*oi].role;
+                let what = if role == OperandRole::Params {
                     "params"
                 } else {
                     "weights"
                 };
-                (format!("{}.{what}", g.node(m.node).name), None)
+                (
+                    format!("{}.{what}", g.node(m.node).name),
+                    None,
+                    Some((m.node, role)),
+                )
             }
         };
         let b = e.buffers.push(Buffer {
@@ -275,6 +280,7 @@ fn attempt(
             live: (JobId::new(0), JobId::new(0)),
             value,
             dtype: h.4,
+            packed_for,
         });
         e.home_buf.insert(*k, b);
     }
@@ -605,6 +611,7 @@ impl<'a> Emitter<'a> {
             live: (JobId::new(0), JobId::new(0)),
             value: None,
             dtype,
+            packed_for: None,
         })
     }
 
@@ -999,8 +1006,8 @@ impl<'a> Emitter<'a> {
             kernel: Some(m.kind),
             precision: m.prec,
             block: block_of(&node.name),
-            // An inserted conversion implements no node of the caller's graph.
-            nodes: if conversion { vec![] } else { vec![m.node] },
+            // An inserted conversion names its Cast node of the planned graph.
+            nodes: vec![m.node],
             jobs: (start, end),
             macs: m.work.macs,
             l1_min,
@@ -1289,8 +1296,9 @@ impl<'a> Emitter<'a> {
             engine: m.placement.engine,
             kernel: m.kind,
             ne16_slot: slot,
-            // Node ids refer to the caller's graph: a conversion names its consumer.
-            node: self.conversions.get(&m.node).map_or(m.node, |c| c.consumer),
+            // Node ids refer to the planned graph (`gapc_plan::Planned::graph`):
+            // a conversion names its own Cast node.
+            node: m.node,
             layer: lid,
             precision: m.prec,
             geometry,

@@ -39,6 +39,9 @@ pub struct PlanOptions {
     pub l2_usable: Option<u64>,
     /// L3 bytes (default: the target's; may be larger to model a bigger board).
     pub l3_bytes: Option<u64>,
+    /// Nodes (by ONNX name) whose quantized parameters NE16 cannot compute
+    /// exactly, with the reason; they stay on the cluster.
+    pub ne16_inexact: std::collections::BTreeMap<String, String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -76,12 +79,7 @@ pub fn placements(
 ) -> Vec<(NodeId, Placement)> {
     g.order()
         .iter()
-        .map(|&n| {
-            (
-                n,
-                place::place(g, n, precisions.exec(n), target, &opts.engine_overrides),
-            )
-        })
+        .map(|&n| (n, place::place(g, n, precisions.exec(n), target, opts)))
         .collect()
 }
 
@@ -92,8 +90,45 @@ pub fn plan(
     target: &Target,
     opts: &PlanOptions,
 ) -> Result<Program, PlanError> {
+    plan_full(graph, precisions, target, opts).map(|p| p.program)
+}
+
+/// A Program with the graph it was planned from: the caller's graph plus the
+/// storage conversions the planner inserted (`Op::Cast` nodes appended after
+/// the caller's ids, so every caller id stays valid), and the precisions of
+/// that graph. Code generation needs the planned graph: the Program's
+/// conversion layers name nodes only it has.
+#[derive(Clone, Debug)]
+pub struct Planned {
+    pub program: Program,
+    pub graph: Graph,
+    pub precisions: Precisions,
+    /// Inserted conversion node -> the consumer it serves.
+    pub conversions: std::collections::BTreeMap<NodeId, NodeId>,
+}
+
+/// [`plan`], keeping the planned graph.
+pub fn plan_full(
+    graph: &Graph,
+    precisions: &Precisions,
+    target: &Target,
+    opts: &PlanOptions,
+) -> Result<Planned, PlanError> {
     match convert::insert_conversions(graph, precisions) {
-        Some(c) => emit::plan(&c.graph, &c.precs, target, opts, &c.inserted),
-        None => emit::plan(graph, precisions, target, opts, &Default::default()),
+        Some(c) => {
+            let program = emit::plan(&c.graph, &c.precs, target, opts, &c.inserted)?;
+            Ok(Planned {
+                program,
+                conversions: c.inserted.iter().map(|(k, v)| (*k, v.consumer)).collect(),
+                graph: c.graph,
+                precisions: c.precs,
+            })
+        }
+        None => Ok(Planned {
+            program: emit::plan(graph, precisions, target, opts, &Default::default())?,
+            graph: graph.clone(),
+            precisions: precisions.clone(),
+            conversions: Default::default(),
+        }),
     }
 }

@@ -146,8 +146,9 @@ pub fn place(
     n: NodeId,
     prec: ExecPrecision,
     target: &Target,
-    overrides: &[(String, crate::EngineChoice)],
+    opts: &crate::PlanOptions,
 ) -> Placement {
+    let overrides = &opts.engine_overrides;
     let node = g.node(n);
     let cores = target.cluster.workers;
     let cluster = Engine::Cluster { cores };
@@ -167,6 +168,9 @@ pub fn place(
         let ExecPrecision::Int8 { weight_bits } = prec else {
             return Err(format!("{prec}: NE16 is int8 only"));
         };
+        if let Some(why) = opts.ne16_inexact.get(&node.name) {
+            return Err(why.clone());
+        }
         let out = out_dims(g, n);
         match &node.op {
             Op::Conv(c) => {

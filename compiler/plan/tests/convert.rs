@@ -3,7 +3,8 @@
 //! kernel of the Program reads its operands in its own precision's storage.
 
 use gapc_ir::{
-    Activation, AutoPad, ConvAttrs, DType, Graph, Layout, Op, Shape, Tensor, TensorType, UnaryOp,
+    Activation, AutoPad, ConvAttrs, DType, EntityRef, Graph, Layout, Op, Shape, Tensor, TensorType,
+    UnaryOp,
 };
 use gapc_plan::{plan, PlanOptions};
 use gapc_program::{
@@ -97,8 +98,9 @@ fn fp16_relu_feeding_an_int8_conv_gets_a_convert() {
     assert_eq!(before.kernel, Some(KernelKind::Convert));
     assert!(matches!(before.engine, Engine::Cluster { .. }));
     assert!(
-        before.nodes.is_empty(),
-        "an inserted conversion implements no graph node"
+        before.nodes.len() == 1 && before.nodes[0].index() >= g.nodes.len(),
+        "an inserted conversion names its own Cast node, appended after the caller's: {:?}",
+        before.nodes
     );
     assert!(before.modeled_cycles > 0, "a conversion is not free");
     assert!(

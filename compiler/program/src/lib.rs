@@ -60,6 +60,7 @@ mod tests {
             live: (JobId::from_u32(live.0), JobId::from_u32(live.1)),
             value: None,
             dtype: DType::I8,
+            packed_for: None,
         }
     }
 

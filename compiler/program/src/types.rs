@@ -67,6 +67,10 @@ pub struct Buffer {
     pub value: Option<ValueId>,
     /// Element type of the data it stores.
     pub dtype: DType,
+    /// Planner-packed constant data (weights, per-channel parameters): the
+    /// node and the operand it is packed for. The emitter fills these bytes
+    /// from the quantizer's tables.
+    pub packed_for: Option<(NodeId, OperandRole)>,
 }
 
 impl Buffer {

@@ -51,6 +51,7 @@ impl P {
             live: (JobId::from_u32(0), JobId::from_u32(0)),
             value: None,
             dtype: DType::I8,
+            packed_for: None,
         });
         self.whole.push(id);
         id

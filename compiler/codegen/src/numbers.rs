@@ -1,0 +1,317 @@
+//! The quantizer's numbers for the planned graph.
+//!
+//! The quantizer works on the canonical graph and returns a
+//! [`QuantizedGraph`] (the canonical graph plus its own conversion nodes);
+//! the planner plans the canonical graph plus *its* conversion nodes. Both
+//! append to the canonical arenas, so canonical node and value ids mean the
+//! same thing in both, and the planner's conversions correspond to the
+//! quantizer's one for one (same value, same target storage). This module is
+//! that correspondence, and the bytes of every planner-packed buffer
+//! (weights per output channel, 12-byte parameter slots) built from it.
+
+use gapc_ir::{DType, Data, EntityRef, Graph, NodeId, Op, ValueId};
+use gapc_numerics::int8::{ne16_fold, ne16_signed_input_bias, Requant};
+use gapc_program::{KernelKind, OperandRole};
+use gapc_quant::{NodeQuant, QuantizedGraph, Storage};
+
+/// Bytes of one per-channel parameter slot (`params` operand of the planner):
+/// three little-endian 32-bit words.
+pub const PARAM_SLOT: usize = 12;
+
+/// What a planner-inserted conversion computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ConvertNumbers {
+    /// float -> int8: `clamp(rhe(x·inv_scale) + zp)`.
+    Quantize { inv_scale: f32, zero_point: i32 },
+    /// int8 -> float: `(q − zp)·scale`, rounded to the target type.
+    Dequantize { scale: f32, zero_point: i32 },
+    /// float -> float (round to nearest even) or a same-type copy.
+    Float,
+}
+
+pub struct Numbers<'a> {
+    qg: &'a QuantizedGraph,
+    planned: &'a Graph,
+    canonical_nodes: usize,
+}
+
+impl<'a> Numbers<'a> {
+    /// Checks that `planned` and `qg` share the canonical graph (same node
+    /// names at the shared ids).
+    pub fn new(qg: &'a QuantizedGraph, planned: &'a Graph) -> Result<Numbers<'a>, String> {
+        let canonical_nodes = qg.graph.nodes.len().saturating_sub(qg.conversions);
+        for i in 0..canonical_nodes {
+            let n = NodeId::new(i);
+            let (a, b) = (planned.nodes.get(n), qg.graph.nodes.get(n));
+            if let (Some(a), Some(b)) = (a, b) {
+                if a.name != b.name {
+                    return Err(format!(
+                        "node {n}: planned graph has '{}', quantized graph '{}' \
+                         (they were not built from the same canonical graph)",
+                        a.name, b.name
+                    ));
+                }
+            }
+        }
+        Ok(Numbers {
+            qg,
+            planned,
+            canonical_nodes,
+        })
+    }
+
+    fn is_canonical(&self, n: NodeId) -> bool {
+        n.index() < self.canonical_nodes
+    }
+
+    /// The quantizer's parameters of canonical node `n`.
+    pub fn node(&self, n: NodeId) -> Result<&'a NodeQuant, String> {
+        if !self.is_canonical(n) {
+            return Err(format!("node {n} is not in the quantized graph"));
+        }
+        self.qg
+            .nodes
+            .get(n)
+            .ok_or_else(|| format!("node {n} has no quantization entry"))
+    }
+
+    /// Storage of canonical value `v`.
+    pub fn storage(&self, v: ValueId) -> Option<&'a Storage> {
+        (v.index() < self.qg.original_values)
+            .then(|| self.qg.values.get(v))
+            .flatten()
+    }
+
+    /// What conversion node `n` of the planned graph computes (a Cast the
+    /// planner inserted, or a canonical Cast).
+    pub fn convert(&self, n: NodeId, from: DType, to: DType) -> Result<ConvertNumbers, String> {
+        let node = self.planned.node(n);
+        let v = node
+            .input(0)
+            .ok_or_else(|| format!("conversion '{}' has no input", node.name))?;
+        let src = self.storage(v);
+        match (from, to) {
+            (DType::I8, t) if t.is_float() => match src {
+                Some(Storage::Int8 { scale, zero_point }) => Ok(ConvertNumbers::Dequantize {
+                    scale: *scale,
+                    zero_point: *zero_point,
+                }),
+                _ => Err(format!(
+                    "'{}': value '{}' is not int8 in the quantized graph",
+                    node.name,
+                    self.planned.value(v).name
+                )),
+            },
+            (f, DType::I8) if f.is_float() => {
+                // The quantizer's Quantize node of the same value.
+                for &m in self.qg.graph.order() {
+                    let q = self.qg.graph.node(m);
+                    if matches!(q.op, Op::Quantize { .. }) && q.input(0) == Some(v) {
+                        if let Some(NodeQuant::Quantize {
+                            inv_scale,
+                            zero_point,
+                        }) = self.qg.nodes.get(m)
+                        {
+                            return Ok(ConvertNumbers::Quantize {
+                                inv_scale: *inv_scale,
+                                zero_point: *zero_point,
+                            });
+                        }
+                    }
+                }
+                Err(format!(
+                    "'{}': the quantized graph has no Quantize of '{}'",
+                    node.name,
+                    self.planned.value(v).name
+                ))
+            }
+            (f, t) if f.is_float() && t.is_float() => Ok(ConvertNumbers::Float),
+            (f, t) => Err(format!("'{}': no conversion {f} -> {t}", node.name)),
+        }
+    }
+
+    /// int8 weights of canonical node `n` (input 1) with their dims.
+    fn weights_i8(&self, n: NodeId) -> Result<(&'a [i8], &'a [usize]), String> {
+        let w = self.qg.graph.node(n).input(1).ok_or("no weight input")?;
+        let t = self
+            .qg
+            .graph
+            .const_data(w)
+            .ok_or("the weights are not a constant")?;
+        match t.data() {
+            Data::I8(d) => Ok((d, t.dims())),
+            d => Err(format!(
+                "the weights are {} in the quantized graph",
+                d.dtype()
+            )),
+        }
+    }
+
+    /// The bytes of the planner-packed buffer of `(node, role)` of
+    /// `bytes` bytes, for a layer running `kernel`.
+    pub fn packed_bytes(
+        &self,
+        n: NodeId,
+        role: OperandRole,
+        kernel: KernelKind,
+        bytes: u64,
+    ) -> Result<Vec<u8>, String> {
+        let NodeQuant::Linear {
+            zp_in: _,
+            bias,
+            requant,
+            ..
+        } = self.node(n)?
+        else {
+            return Err(format!(
+                "'{}' is not an int8 conv/linear node in the quantized graph",
+                self.qg.graph.node(n).name
+            ));
+        };
+        let (w, dims) = self.weights_i8(n)?;
+        let cout = dims.first().copied().unwrap_or(0);
+        if cout == 0 || bias.len() != cout || requant.len() != cout {
+            return Err(format!(
+                "{cout} output channels, {} biases, {} requantizers",
+                bias.len(),
+                requant.len()
+            ));
+        }
+        let per_in = w.len() / cout;
+        let mut out = vec![0u8; bytes as usize];
+        match role {
+            OperandRole::Weights => {
+                let per = bytes as usize / cout;
+                if per < per_in || (!kernel.is_ne16() && per != per_in) {
+                    return Err(format!(
+                        "{per} bytes per output channel reserved for {per_in} int8 weights \
+                         (sub-byte weight packing is not emitted yet: use --weight-bits 8)"
+                    ));
+                }
+                for c in 0..cout {
+                    for (i, &x) in w[c * per_in..(c + 1) * per_in].iter().enumerate() {
+                        out[c * per + i] = x as u8;
+                    }
+                }
+            }
+            OperandRole::Params => {
+                if (bytes as usize) < cout * PARAM_SLOT {
+                    return Err(format!("{bytes} parameter bytes for {cout} channels"));
+                }
+                for c in 0..cout {
+                    let words: [u32; 3] = if kernel.is_ne16() {
+                        let sum: i32 = w[c * per_in..(c + 1) * per_in]
+                            .iter()
+                            .map(|&x| i32::from(x))
+                            .sum();
+                        ne16_words(bias[c], sum, &requant[c])?
+                    } else {
+                        [
+                            bias[c] as u32,
+                            requant[c].mult.scale,
+                            u32::from(requant[c].mult.shift),
+                        ]
+                    };
+                    for (k, word) in words.iter().enumerate() {
+                        let at = c * PARAM_SLOT + 4 * k;
+                        out[at..at + 4].copy_from_slice(&word.to_le_bytes());
+                    }
+                }
+            }
+            other => return Err(format!("no packed data for operand {other:?}")),
+        }
+        Ok(out)
+    }
+}
+
+/// NE16 reads uint8 activations: the emitted code feeds int8 tiles as
+/// `q + 128` (XOR 0x80), which adds `128·Σw[c]` to every accumulator; the
+/// bias folded into NE16's normquant takes it back out. NE16 keeps 32 bits
+/// of `acc·scale + bias_ne16`, so the folded bias is needed only modulo
+/// 2^32; what must hold is that the true sum fits int32 ([`ne16_exact`]).
+fn ne16_words(bias: i32, weight_sum: i32, rq: &Requant) -> Result<[u32; 3], String> {
+    let bias_u = ne16_signed_input_bias(bias, weight_sum);
+    // Fold with zero bias (always fits), then add bias_u·scale mod 2^32.
+    let norm = ne16_fold(0, rq, gapc_quant::ptq::SCALE_BITS).map_err(|e| {
+        format!(
+            "its requantization does not fold into NE16's normquant ({e}); run it on the cluster"
+        )
+    })?;
+    let b = norm
+        .bias
+        .ok_or("the NE16 fold produced no bias (NORM_BIAS off is not emitted)")?;
+    let b = b.wrapping_add(bias_u.wrapping_mul(norm.scale as i32));
+    Ok([b as u32, norm.scale, u32::from(norm.shift)])
+}
+
+/// Whether NE16's normquant computes canonical int8 node `n`'s
+/// requantization exactly for *every* int8 input: per channel,
+/// `(acc + bias)·scale + 2^(shift−1) + zp·2^shift` must fit int32 over the
+/// accumulator's whole range (`acc = Σ q·w`, `q ∈ [−128, 127]`), since NE16
+/// keeps 32 bits of it (docs/numerics.md). `Err` says why not.
+pub fn ne16_exact(qg: &QuantizedGraph, n: NodeId) -> Result<(), String> {
+    let Some(NodeQuant::Linear { bias, requant, .. }) = qg.nodes.get(n) else {
+        return Err("not an int8 conv/linear node".into());
+    };
+    let w = qg
+        .graph
+        .node(n)
+        .input(1)
+        .and_then(|w| qg.graph.const_data(w));
+    let Some(Data::I8(w)) = w.map(|t| t.data()) else {
+        return Err("no int8 weights".into());
+    };
+    let cout = requant.len();
+    if cout == 0 || bias.len() != cout || w.len() % cout != 0 {
+        return Err("inconsistent parameters".into());
+    }
+    let per = w.len() / cout;
+    for c in 0..cout {
+        let (mut lo, mut hi) = (0i64, 0i64);
+        for &x in &w[c * per..(c + 1) * per] {
+            let x = i64::from(x);
+            lo += (-128 * x).min(127 * x);
+            hi += (-128 * x).max(127 * x);
+        }
+        let r = &requant[c];
+        let s = u32::from(r.mult.shift);
+        let round = if s == 0 { 0 } else { 1i64 << (s - 1) };
+        let v = |acc: i64| {
+            (acc + i64::from(bias[c])) * i64::from(r.mult.scale)
+                + round
+                + (i64::from(r.zero_point) << s)
+        };
+        let range = i64::from(i32::MIN)..=i64::from(i32::MAX);
+        if !range.contains(&v(lo)) || !range.contains(&v(hi)) {
+            return Err(format!(
+                "NE16 keeps 32 bits of acc·scale: channel {c} reaches {:.1e} with scale {} \
+                 (a {}-bit scale would be needed)",
+                v(lo).abs().max(v(hi).abs()) as f64,
+                r.mult.scale,
+                (((i64::from(i32::MAX))
+                    / (lo.abs().max(hi.abs()) + i64::from(bias[c]).abs()).max(1))
+                    as f64)
+                    .log2()
+                    .floor()
+                    .max(0.0)
+            ));
+        }
+        if !matches!((r.qmin, r.qmax), (-128, 127) | (0, 255)) {
+            return Err(format!(
+                "clip [{}, {}] is not NE16's int8/uint8",
+                r.qmin, r.qmax
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Requantization of a conv/linear node's output: (zero point, qmin, qmax).
+pub fn output_clip(q: &NodeQuant) -> Option<(i32, i32, i32)> {
+    match q {
+        NodeQuant::Linear { requant, .. } => {
+            requant.first().map(|r| (r.zero_point, r.qmin, r.qmax))
+        }
+        _ => None,
+    }
+}
