@@ -80,8 +80,8 @@ pub struct LayerNormF16<'a> {
 }
 
 /// LayerNorm into `y` (`[rows][n]` f16); splits rows. `n == 0` writes nothing.
-pub fn layernorm_f16(a: &LayerNormF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
-    const K: &str = "layernorm_f16";
+pub fn layernorm_f16_kernel(a: &LayerNormF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "layernorm_f16_kernel";
     let total = rows_bytes(K, a.rows, a.n)?;
     a.x.check(K, total)?;
     check::operand(K, "y", total, y.len())?;
@@ -115,8 +115,8 @@ pub struct SoftmaxF16<'a> {
 }
 
 /// Softmax into `y` (`[rows][n]` f16); splits rows. `n == 0` writes nothing.
-pub fn softmax_f16(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
-    const K: &str = "softmax_f16";
+pub fn softmax_f16_kernel(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "softmax_f16_kernel";
     let total = rows_bytes(K, a.rows, a.n)?;
     a.x.check(K, total)?;
     check::operand(K, "y", total, y.len())?;
@@ -151,8 +151,8 @@ pub struct FcF16<'a> {
 
 /// `y[row][o] = linear_f16(x[row], w[o], bias[o])` into `[m][n]` f16;
 /// splits output features.
-pub fn fc_f16(a: &FcF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
-    const K: &str = "fc_f16";
+pub fn fc_f16_kernel(a: &FcF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "fc_f16_kernel";
     check::operand(K, "x", rows_bytes(K, a.m, a.k)?, a.x.len())?;
     check::operand(K, "w", rows_bytes(K, a.n, a.k)?, a.w.len())?;
     check::operand(K, "y", rows_bytes(K, a.m, a.n)?, y.len())?;
@@ -359,8 +359,8 @@ pub struct Elementwise<'a> {
 }
 
 /// Elementwise op into `y` (`[n]`), storage-rounded per element; splits elements.
-pub fn elementwise(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
-    const K: &str = "elementwise";
+pub fn elementwise_f16(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "elementwise_f16";
     let total = rows_bytes(K, 1, a.n)?;
     a.a.check(K, total)?;
     check::operand(K, "y", total, y.len())?;

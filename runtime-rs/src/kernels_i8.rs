@@ -12,7 +12,7 @@
 use crate::check;
 use crate::error::Error;
 use crate::le::Le;
-use crate::numerics::{add_i8 as add_one, requantize, rescale, AddParams, Requant};
+use crate::numerics::{add_i8, requantize, rescale, AddParams, Requant};
 use crate::split::Split;
 
 /// Element type of an int8-family tensor.
@@ -396,8 +396,8 @@ pub struct AddI8<'a> {
 }
 
 /// `out[i] = add_i8(a[i], b[i])`; splits elements.
-pub fn add_i8(a: &AddI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error> {
-    const K: &str = "add_i8";
+pub fn add_i8_kernel(a: &AddI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "add_i8_kernel";
     let n = a.n as usize;
     check::operand(K, "a", n, a.a.len())?;
     check::operand(K, "b", n, a.b.len())?;
@@ -408,7 +408,7 @@ pub fn add_i8(a: &AddI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error> 
         a.b.get(r.clone()).unwrap_or(&[]),
     );
     for ((o, &x), &y) in out.get_mut(r).unwrap_or(&mut []).iter_mut().zip(xs).zip(ys) {
-        *o = add_one(x as i8, y as i8, &a.p) as u8;
+        *o = add_i8(x as i8, y as i8, &a.p) as u8;
     }
     Ok(())
 }
