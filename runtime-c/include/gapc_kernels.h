@@ -97,6 +97,15 @@ typedef struct {
 /* One input of a concat along channels, requantized to the output scale. */
 void gapc_concat_i8(void *args);
 
+typedef struct {
+    const int8_t *x;
+    int8_t *y; /* may alias x */
+    uint32_t n;
+    int32_t zero_point; /* y = max(x, zero_point): ReLU on int8 */
+} gapc_relu_i8_args_t;
+/* Standalone int8 ReLU (one not fused into a conv's clip); splits elements. */
+void gapc_relu_i8(void *args);
+
 /* ---------------------------------------------------------- NE16 host ---- */
 
 typedef enum {

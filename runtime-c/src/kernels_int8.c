@@ -138,6 +138,17 @@ void gapc_add_i8_kernel(void *args)
     }
 }
 
+void gapc_relu_i8(void *args)
+{
+    const gapc_relu_i8_args_t *a = (const gapc_relu_i8_args_t *)args;
+    uint32_t i0, i1;
+    gapc_core_split(a->n, &i0, &i1);
+    for (uint32_t i = i0; i < i1; i++) {
+        int32_t v = a->x[i];
+        a->y[i] = (int8_t)(v > a->zero_point ? v : a->zero_point);
+    }
+}
+
 void gapc_concat_i8(void *args)
 {
     const gapc_concat_i8_args_t *a = (const gapc_concat_i8_args_t *)args;

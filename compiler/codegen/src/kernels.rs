@@ -85,6 +85,8 @@ pub struct Field {
     pub offset: u64,
     pub value: String,
     pub count: u64,
+    /// `ptr` fields of batched calls: bytes between images.
+    pub bstride: u64,
 }
 
 fn ptr(name: &'static str, ctype: &'static str, level: &'static str, offset: u64) -> Field {
@@ -96,6 +98,21 @@ fn ptr(name: &'static str, ctype: &'static str, level: &'static str, offset: u64
         offset,
         value: String::new(),
         count: 0,
+        bstride: 0,
+    }
+}
+
+/// A pointer that advances by `bstride` bytes per image of a batched call.
+fn bptr(
+    name: &'static str,
+    ctype: &'static str,
+    level: &'static str,
+    offset: u64,
+    bstride: u64,
+) -> Field {
+    Field {
+        bstride,
+        ..ptr(name, ctype, level, offset)
     }
 }
 fn int(name: &'static str, v: u64) -> Field {
@@ -107,6 +124,7 @@ fn int(name: &'static str, v: u64) -> Field {
         offset: 0,
         value: v.to_string(),
         count: 0,
+        bstride: 0,
     }
 }
 fn sym(name: &'static str, v: &str) -> Field {
@@ -118,6 +136,7 @@ fn sym(name: &'static str, v: &str) -> Field {
         offset: 0,
         value: v.to_string(),
         count: 0,
+        bstride: 0,
     }
 }
 fn helper(
@@ -136,6 +155,7 @@ fn helper(
         offset,
         value: format!("{func}|{arg}"),
         count,
+        bstride: 0,
     }
 }
 fn array(name: &'static str, values: &[u64]) -> Field {
@@ -148,6 +168,7 @@ fn array(name: &'static str, values: &[u64]) -> Field {
         offset: 0,
         value: v.join(", "),
         count: 0,
+        bstride: 0,
     }
 }
 
@@ -171,6 +192,9 @@ pub struct KernelCall {
     pub ne16_shift: Option<Region>,
     /// Requantizer tables emitted as static arrays before the call.
     pub tables: Vec<RequantTable>,
+    /// Images of a batched tile: the call runs once per image (`bptr`
+    /// fields advance), 1 for unbatched calls.
+    pub batch: u64,
 }
 
 /// A byte region of L1/L2.
@@ -234,6 +258,7 @@ fn f32_bits(name: &'static str, v: f32) -> Field {
         offset: 0,
         value: format!("{:#010x}", v.to_bits()),
         count: 0,
+        bstride: 0,
     }
 }
 
@@ -304,12 +329,39 @@ fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
 
 /// `[1, h, w, c]` of an NHWC operand.
 fn hwc(o: &Op_) -> Option<(u64, u64, u64)> {
+    match nhwc(o)? {
+        (1, h, w, c) => Some((h, w, c)),
+        _ => None,
+    }
+}
+
+/// `[n, h, w, c]` of a contiguous NHWC operand.
+fn nhwc(o: &Op_) -> Option<(u64, u64, u64, u64)> {
     match o.shape {
-        [1, h, w, c] if contiguous(o.shape, o.strides, o.dtype.size_bytes() as u64) => {
-            Some((*h, *w, *c))
+        [n, h, w, c] if contiguous(o.shape, o.strides, o.dtype.size_bytes() as u64) => {
+            Some((*n, *h, *w, *c))
         }
         _ => None,
     }
+}
+
+/// A batched NHWC pair: (n, (h, w, c) in, (h, w, c) out, in and out image bytes).
+type Batched = (u64, (u64, u64, u64), (u64, u64, u64), u64, u64);
+fn batched(x: &Op_, y: &Op_) -> Result<Batched, String> {
+    let (n, ih, iw, ic) = nhwc(x).ok_or("input is not a contiguous [N,H,W,C] tile")?;
+    let (m, oh, ow, oc) = nhwc(y).ok_or("output is not a contiguous [N,H,W,C] tile")?;
+    if n != m {
+        return Err(format!("{n} input images, {m} output images"));
+    }
+    let ex = x.dtype.size_bytes() as u64;
+    let ey = y.dtype.size_bytes() as u64;
+    Ok((
+        n,
+        (ih, iw, ic),
+        (oh, ow, oc),
+        ih * iw * ic * ex,
+        oh * ow * oc * ey,
+    ))
 }
 
 /// `[m, k]`: the last dim and the product of the others (contiguous).
@@ -337,6 +389,7 @@ pub fn plan_call(p: &Program, g: &Graph, numbers: Option<&Numbers>, k: &Kernel) 
         channels: 0,
         ne16_shift: None,
         tables: Vec::new(),
+        batch: 1,
     };
     if k.engine == gapc_program::Engine::Alias {
         call.call = "alias";
@@ -462,12 +515,12 @@ fn map(
         }
         KernelKind::ClusterConvInt8 | KernelKind::ClusterDepthwiseInt8 => {
             let (x, w, par, y) = weighted()?;
-            let (ih, iw, ic) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
-            let (oh, ow, oc) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
+            let (nb, (ih, iw, ic), (oh, ow, oc), xb, yb) = batched(&x, &y)?;
             let Some(Op::Conv(a)) = op else {
                 return Err(format!("node is {op_name}, not Conv"));
             };
             let (it, ot) = int8_types(&x, &y)?;
+            c.batch = nb;
             let pad = k.geometry.pad;
             let (zp_in, zo, lo, hi) = linear_numbers(numbers, k)?;
             let rq_args = format!("{zo}, {lo}, {hi}");
@@ -476,11 +529,11 @@ fn map(
             c.entry = "gapc_conv_i8";
             c.channels = oc;
             c.fields = vec![
-                ptr("in", "const void", x.level, x.offset),
+                bptr("in", "const void", x.level, x.offset, xb),
                 ptr("w", "const int8_t", w.level, w.offset),
                 helper("bias", "gapc_cg_bias", par.level, par.offset, oc, ""),
                 helper("rq", "gapc_cg_requant", par.level, par.offset, oc, &rq_args),
-                ptr("out", "void", y.level, y.offset),
+                bptr("out", "void", y.level, y.offset, yb),
                 int("in_h", ih),
                 int("in_w", iw),
                 int("in_c", ic),
@@ -527,11 +580,11 @@ fn map(
         }
         KernelKind::ClusterPoolInt8 => {
             let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
-            let (ih, iw, ch) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
-            let (oh, ow, _) = hwc(&y).ok_or("output is not a contiguous [1,H,W,C] tile")?;
+            let (nb, (ih, iw, ch), (oh, ow, _), xb, yb) = batched(&x, &y)?;
             if x.dtype != DType::I8 || y.dtype != DType::I8 {
                 return Err("pool operands are not int8".into());
             }
+            c.batch = nb;
             let pad = k.geometry.pad;
             let (kernel, strides, include_pad, avg) = match op {
                 Some(Op::MaxPool(a)) => (a.kernel, a.strides, false, false),
@@ -556,8 +609,8 @@ fn map(
             c.args_type = "gapc_pool_i8_args_t";
             c.entry = "gapc_pool_i8";
             c.fields = vec![
-                ptr("in", "const int8_t", x.level, x.offset),
-                ptr("out", "int8_t", y.level, y.offset),
+                bptr("in", "const int8_t", x.level, x.offset, xb),
+                bptr("out", "int8_t", y.level, y.offset, yb),
                 int("in_h", ih),
                 int("in_w", iw),
                 int("c", ch),
@@ -711,6 +764,56 @@ fn map(
             ];
         }
         KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
+        KernelKind::ClusterElementwiseInt8 => {
+            let num = numbers.ok_or("int8 elementwise needs the quantizer's parameters")?;
+            let y = need(OperandRole::Output(0))?;
+            let n: u64 = y.shape.iter().product();
+            let elem = y.dtype.size_bytes() as u64;
+            match num.node(k.node)? {
+                NodeQuant::Relu { zero_point } => {
+                    let x = need(OperandRole::Input(0))?;
+                    if !contiguous(x.shape, x.strides, elem)
+                        || !contiguous(y.shape, y.strides, elem)
+                        || x.shape.iter().product::<u64>() != n
+                    {
+                        return Err("relu of a non-contiguous tile".into());
+                    }
+                    c.call = "fork";
+                    c.args_type = "gapc_relu_i8_args_t";
+                    c.entry = "gapc_relu_i8";
+                    c.fields = vec![
+                        ptr("x", "const int8_t", x.level, x.offset),
+                        ptr("y", "int8_t", y.level, y.offset),
+                        int("n", n),
+                        sint("zero_point", i64::from(*zero_point)),
+                    ];
+                }
+                // Multiplication by a positive constant folded into the
+                // output scale: the integers pass through (a copy).
+                NodeQuant::Passthrough => {
+                    let slot = num.passthrough_slot(k.node);
+                    let x = need(OperandRole::Input(slot as u32))?;
+                    if !contiguous(x.shape, x.strides, elem)
+                        || !contiguous(y.shape, y.strides, elem)
+                    {
+                        return Err("copy of a non-contiguous tile".into());
+                    }
+                    c.call = "fork";
+                    c.args_type = "gapc_cg_copy_args_t";
+                    c.entry = "gapc_cg_copy_nd";
+                    c.fields = vec![
+                        ptr("dst", "uint8_t", y.level, y.offset),
+                        ptr("src", "const uint8_t", x.level, x.offset),
+                        int("rank", 1),
+                        int("elem_bytes", elem),
+                        array("shape", &[n]),
+                        array("dst_strides", &[elem]),
+                        array("src_strides", &[elem]),
+                    ];
+                }
+                other => return Err(format!("{op_name}: no int8 kernel for {other:?}")),
+            }
+        }
         other => {
             return Err(format!(
                 "{op_name}: runtime-c has no {} kernel yet",

@@ -75,6 +75,14 @@ impl<'a> Numbers<'a> {
             .ok_or_else(|| format!("node {n} has no quantization entry"))
     }
 
+    /// The activation input of a pass-through Mul/Div by a positive constant.
+    pub fn passthrough_slot(&self, n: NodeId) -> usize {
+        let node = self.qg.graph.node(n);
+        gapc_quant::ptq::positive_scalar_const(&self.qg.graph, node)
+            .map(|s| s.0)
+            .unwrap_or(0)
+    }
+
     /// Storage of canonical value `v`.
     pub fn storage(&self, v: ValueId) -> Option<&'a Storage> {
         (v.index() < self.qg.original_values)

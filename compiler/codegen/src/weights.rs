@@ -61,7 +61,11 @@ pub fn build_blob(
             (None, _) => constant_bytes(g, b.value, b.dtype),
         };
         let data = match bytes {
-            Ok(d) if d.len() as u64 == b.bytes => Ok(d),
+            // Buffers are rounded up to the planner's alignment: zero tail.
+            Ok(mut d) if d.len() as u64 <= b.bytes && b.bytes - d.len() as u64 <= 16 => {
+                d.resize(b.bytes as usize, 0);
+                Ok(d)
+            }
             Ok(d) => Err(format!(
                 "the constant has {} bytes as {}, the buffer {}",
                 d.len(),
