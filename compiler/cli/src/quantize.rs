@@ -4,6 +4,7 @@ use crate::load;
 use anyhow::{bail, Context, Result};
 use gapc_ir::{Graph, Layout, Tensor};
 use gapc_quant::{Observer, QuantOptions, QuantizedGraph};
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -51,11 +52,7 @@ pub struct QuantizeArgs {
 fn progress(what: &'static str) -> impl FnMut(usize, usize) {
     move |done, total| {
         let width = 30;
-        let filled = if total == 0 {
-            width
-        } else {
-            done * width / total
-        };
+        let filled = (done * width).checked_div(total).unwrap_or(width);
         eprint!(
             "\r{what} [{}{}] {done}/{total}",
             "#".repeat(filled),
@@ -71,12 +68,23 @@ fn progress(what: &'static str) -> impl FnMut(usize, usize) {
 /// Loads and canonicalizes (NHWC) with the user's dims over the model's defaults.
 fn load_canonical(model: &Path, dim_flags: &[String]) -> Result<Graph> {
     let loaded = load::load_model(model)?;
-    let mut g = loaded.graph;
     for n in &loaded.notices {
         eprintln!("note: {n}");
     }
+    canonical_at(model, loaded.graph, dim_flags, &BTreeMap::new())
+}
+
+/// Canonicalizes an imported graph with the user's dims over the model's
+/// defaults, and `data_dims` over both.
+fn canonical_at(
+    model: &Path,
+    mut g: Graph,
+    dim_flags: &[String],
+    data_dims: &BTreeMap<String, usize>,
+) -> Result<Graph> {
     let mut dims = load::metadata_dims(&g);
     dims.extend(load::parse_dims(dim_flags)?);
+    dims.extend(data_dims.clone());
     let opts = load::canon_options(dims, Layout::Nhwc);
     let notices = gapc_passes::canonicalize(&mut g, &opts, &mut |_, _| {})
         .with_context(|| format!("cannot canonicalize '{}'", model.display()))?;
@@ -84,6 +92,35 @@ fn load_canonical(model: &Path, dim_flags: &[String]) -> Result<Graph> {
         eprintln!("{n}");
     }
     Ok(g)
+}
+
+/// The model canonicalized at the dims `samples` bind, when they differ from
+/// the ones `dim_flags` (over the model's metadata dims) bind; `None` when
+/// the graph canonicalized at `dim_flags` runs them as it is.
+fn graph_for_samples(
+    model: &Path,
+    dim_flags: &[String],
+    samples: &[Vec<(String, Tensor)>],
+    what: &str,
+) -> Result<Option<Graph>> {
+    let imported = load::load_model(model)?.graph;
+    let data_dims =
+        gapc_quant::dims_of_samples(&imported, samples).with_context(|| format!("{what} data"))?;
+    let mut bound = load::metadata_dims(&imported);
+    bound.extend(load::parse_dims(dim_flags)?);
+    let differ: Vec<String> = data_dims
+        .iter()
+        .filter(|(k, v)| bound.get(*k) != Some(*v))
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if differ.is_empty() {
+        return Ok(None);
+    }
+    eprintln!(
+        "note: the {what} data has {}: it runs on the model canonicalized at those dims",
+        differ.join(", ")
+    );
+    Ok(Some(canonical_at(model, imported, dim_flags, &data_dims)?))
 }
 
 /// Reads an npz of stacked samples and fits each to the graph's inputs.
@@ -134,11 +171,7 @@ fn calib_samples(g: &Graph, calib: &str) -> Result<Vec<Vec<(String, Tensor)>>> {
     }
 }
 
-/// Calibrates and quantizes `g` as the flags say.
-pub fn quantize_graph(
-    g: &Graph,
-    flags: &QuantFlags,
-) -> Result<(QuantizedGraph, QuantOptions, usize)> {
+fn quant_options(flags: &QuantFlags) -> Result<QuantOptions> {
     let observer: Observer = flags.observer.parse()?;
     let mut overrides = Vec::new();
     if let Some(p) = &flags.policy {
@@ -152,15 +185,27 @@ pub fn quantize_graph(
     for s in &flags.precision {
         overrides.push(gapc_quant::policy::parse_override(s)?);
     }
-    let opts = QuantOptions {
+    Ok(QuantOptions {
         weight_bits: flags.weight_bits,
         observer,
         overrides,
-    };
-    let Some(calib) = &flags.calib else {
-        bail!("--calib FILE.npz|random:N is required to quantize (calibration data sets the activation ranges)");
-    };
-    let samples = calib_samples(g, calib)?;
+    })
+}
+
+fn calib_flag(flags: &QuantFlags) -> Result<&str> {
+    flags.calib.as_deref().context(
+        "--calib FILE.npz|random:N is required to quantize (calibration data sets the activation ranges)",
+    )
+}
+
+/// Calibrates and quantizes `g` as the flags say (the calibration data must
+/// have `g`'s dims; see [`quantize_model`] otherwise).
+pub fn quantize_graph(
+    g: &Graph,
+    flags: &QuantFlags,
+) -> Result<(QuantizedGraph, QuantOptions, usize)> {
+    let opts = quant_options(flags)?;
+    let samples = calib_samples(g, calib_flag(flags)?)?;
     let cal = gapc_quant::calibrate(g, &samples, &mut progress("calibrating"))?;
     let assignment = gapc_quant::policy::assign(g, &opts.overrides)?;
     for n in &assignment.notices {
@@ -170,11 +215,95 @@ pub fn quantize_graph(
     Ok((qg, opts, samples.len()))
 }
 
+/// Calibration statistics and the graph they were taken on (`None`: the
+/// graph canonicalized at the user's dims).
+struct Calibrated {
+    graph: Option<Graph>,
+    cal: gapc_quant::Calibration,
+    samples: usize,
+}
+
+impl Calibrated {
+    /// Quantizes `g` (the same model, any dims) with these statistics.
+    fn quantize(&self, g: &Graph, opts: &QuantOptions) -> Result<QuantizedGraph> {
+        let from = self.graph.as_ref().unwrap_or(g);
+        Ok(gapc_quant::quantize_transferred(g, from, &self.cal, opts)?)
+    }
+}
+
+/// Calibrates `model` for `g` (its canonical graph at `dim_flags`): on `g`
+/// itself when the data has `g`'s dims, else on the model canonicalized at
+/// the data's dims.
+fn calibrate_model(
+    model: &Path,
+    dim_flags: &[String],
+    g: &Graph,
+    flags: &QuantFlags,
+) -> Result<Calibrated> {
+    let calib = calib_flag(flags)?;
+    let samples = calib_samples(g, calib)?;
+    let graph = if calib.starts_with("random:") {
+        None
+    } else {
+        graph_for_samples(model, dim_flags, &samples, "calibration")?
+    };
+    let cal = gapc_quant::calibrate(
+        graph.as_ref().unwrap_or(g),
+        &samples,
+        &mut progress("calibrating"),
+    )?;
+    Ok(Calibrated {
+        graph,
+        cal,
+        samples: samples.len(),
+    })
+}
+
+/// Calibrates and quantizes `g`, the canonical graph of `model` at
+/// `dim_flags` (over the model's metadata dims). Calibration data that binds
+/// the model's symbolic dims differently (TinyDEVO's update graph calibrated
+/// with 424 edges, compiled for 4848) runs on the model canonicalized at the
+/// data's dims; its statistics move to `g` by value name
+/// (`gapc_quant::quantize_transferred`).
+pub fn quantize_model(
+    model: &Path,
+    dim_flags: &[String],
+    g: &Graph,
+    flags: &QuantFlags,
+) -> Result<(QuantizedGraph, QuantOptions, usize)> {
+    let opts = quant_options(flags)?;
+    let c = calibrate_model(model, dim_flags, g, flags)?;
+    let qg = c.quantize(g, &opts)?;
+    for n in &qg.notices {
+        eprintln!("warning: {n}");
+    }
+    Ok((qg, opts, c.samples))
+}
+
 pub fn cmd_quantize(args: QuantizeArgs) -> Result<ExitCode> {
     let g = load_canonical(&args.model, &args.dims)?;
-    let (qg, opts, ncal) = quantize_graph(&g, &args.quant)?;
-    let test = match &args.test {
-        Some(t) => read_samples(&g, t)?,
+    let opts = quant_options(&args.quant)?;
+    let c = calibrate_model(&args.model, &args.dims, &g, &args.quant)?;
+    // Quantizing at --dim is what `compile` uses: it must work even when the
+    // report is measured at other dims.
+    let qg = c.quantize(&g, &opts)?;
+    for n in &qg.notices {
+        eprintln!("warning: {n}");
+    }
+    let ncal = c.samples;
+    let (g, qg, test) = match &args.test {
+        Some(t) => {
+            let test = read_samples(&g, t)?;
+            // Test data at other dims: the report is measured on the model
+            // canonicalized at those, quantized with the same statistics.
+            match graph_for_samples(&args.model, &args.dims, &test, "test")? {
+                Some(gt) => {
+                    let qt = c.quantize(&gt, &opts)?;
+                    (gt, qt, test)
+                }
+                None => (g, qg, test),
+            }
+        }
         None if args
             .quant
             .calib
@@ -182,7 +311,8 @@ pub fn cmd_quantize(args: QuantizeArgs) -> Result<ExitCode> {
             .is_some_and(|c| c.starts_with("random:")) =>
         {
             // Held-out random samples: a different seed range than calibration.
-            gapc_quant::random_samples(&g, ncal + 2)?.split_off(ncal)
+            let test = gapc_quant::random_samples(&g, ncal + 2)?.split_off(ncal);
+            (g, qg, test)
         }
         None => bail!("--test FILE.npz is required: the report is measured on samples not used for calibration"),
     };
@@ -230,7 +360,7 @@ pub fn run_quantized(
 ) -> Result<Vec<(String, Tensor)>> {
     let g = load_canonical(model, dim_flags)?;
     crate::run::check_input_names(&g, inputs)?;
-    let (qg, _, _) = quantize_graph(&g, flags)?;
+    let (qg, _, _) = quantize_model(model, dim_flags, &g, flags)?;
     let outs = gapc_quant::run_reference(&qg, inputs, &mut |_, _| {})
         .with_context(|| format!("running quantized '{}' failed", model.display()))?;
     outs.into_iter()

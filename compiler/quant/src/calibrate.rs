@@ -77,7 +77,7 @@ pub struct ValueStats {
 }
 
 impl ValueStats {
-    fn observe(&mut self, v: &[f32], dims: &[usize]) {
+    pub(crate) fn observe(&mut self, v: &[f32], dims: &[usize]) {
         let finite = v.iter().copied().filter(|x| x.is_finite());
         let (lo, hi) = finite.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), x| {
             (a.min(x), b.max(x))

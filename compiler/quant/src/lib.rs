@@ -14,7 +14,8 @@
 //!
 //! Modules: [`calibrate`] (observers), [`policy`] (precision assignment),
 //! [`ptq`] (building the quantized graph), [`reference`] (the executor that
-//! is the oracle for emitted code), [`report`] (SQNR per layer and output).
+//! is the oracle for emitted code), [`report`] (SQNR per layer and output),
+//! [`transfer`] (calibrating at other dim bindings than the compiled ones).
 //! Arithmetic comes from `gapc-numerics`; nothing is reimplemented here.
 
 #![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
@@ -24,12 +25,14 @@ pub mod policy;
 pub mod ptq;
 pub mod reference;
 pub mod report;
+pub mod transfer;
 
 pub use calibrate::{calibrate, random_samples, Calibration, Observer};
 pub use policy::{Override, Prec};
 pub use ptq::{quantize, NodeQuant, QuantizedGraph, Storage};
 pub use reference::run_reference;
 pub use report::{evaluate, QuantReport};
+pub use transfer::{dims_of_samples, quantize_transferred, transfer_calibration};
 
 use gapc_ir::Graph;
 use gapc_program::{ExecPrecision, Precisions};

@@ -70,3 +70,13 @@ pub fn quantize_and_report(
     r.calib_samples = calib.len();
     (qg, r)
 }
+
+/// The imported graph, before canonicalization (symbolic dims kept).
+pub fn import(file: &str) -> Graph {
+    let path = models_dir().join(file);
+    let bytes = std::fs::read(&path).unwrap();
+    let ext = gapc_onnx::DirExternalData {
+        dir: path.parent().unwrap().to_path_buf(),
+    };
+    gapc_onnx::import(&bytes, &ext).unwrap().graph
+}

@@ -48,8 +48,7 @@ fn explore_tinydevo() {
                 ..Default::default()
             };
             let cal = gapc_quant::calibrate(&gc, &calib, &mut |_, _| {}).unwrap();
-            let a = gapc_quant::policy::assign(&g, &opts.overrides).unwrap();
-            let qg = gapc_quant::quantize(&g, &cal, &a, &opts).unwrap();
+            let qg = gapc_quant::quantize_transferred(&g, &gc, &cal, &opts).unwrap();
             let r = gapc_quant::evaluate(&g, &qg, &test, &mut |_, _| {}).unwrap();
             println!("=== {m} {o}\n{}", r.to_markdown());
         }
