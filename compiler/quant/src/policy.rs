@@ -112,7 +112,7 @@ pub use gapc_program::glob_match;
 pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
     let node = g.node(n);
     match &node.op {
-        Op::Conv(_) | Op::FullyConnected { .. } => true,
+        Op::Conv(_) | Op::FullyConnected { .. } | Op::MatMul => true,
         Op::Binary(BinaryOp::Add) => true,
         Op::Binary(BinaryOp::Mul | BinaryOp::Div) => {
             crate::ptq::positive_scalar_const(g, node).is_some()
@@ -152,7 +152,8 @@ fn default_for(g: &Graph, n: NodeId, float_in: Option<Prec>) -> Prec {
     };
     match &node.op {
         Op::Conv(_) | Op::FullyConnected { .. } => Prec::Int8,
-        // Gemm/MatMul left after canonicalization multiply two activations.
+        // Gemm/MatMul left after canonicalization multiply two activations:
+        // fp16 by default (int8 MatMul on request; docs/quantization.md says why).
         Op::Gemm(_) | Op::MatMul => Prec::Fp16,
         Op::BundleAdjust { .. } => Prec::Bf16,
         Op::PatchCorr { .. } => Prec::Fp16,

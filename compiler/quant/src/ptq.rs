@@ -10,6 +10,8 @@
 //!   `bias' = bias − zp_x·Σw[c]` (padding reads `zp_x`, i.e. real zero).
 //! - requantization: per channel `choose_multiplier(s_x·s_w[c]/s_y, 16 bit)`,
 //!   `requantize(acc, ·)`; NE16 parameters via `ne16_fold` when they fit.
+//! - MatMul of two int8 tensors (on request): `Σ (q_a − zp_a)(q_b − zp_b)`,
+//!   one per-tensor `choose_multiplier(s_a·s_b/s_out)`.
 
 use crate::calibrate::{int8_params, Calibration};
 use crate::policy::{Assignment, Prec};
@@ -99,6 +101,15 @@ pub enum NodeQuant {
         requant: Vec<Requant>,
         /// NE16 normquant per channel (`None` where the fold does not fit).
         ne16: Option<Vec<Ne16Norm>>,
+    },
+    /// int8 MatMul of two int8 tensors (activations, or a constant quantized
+    /// per tensor): `acc[.., m, n] = Σ_k (a[.., m, k] − zp_a)·(b[.., k, n] − zp_b)`
+    /// (wrapping int32, numpy batch broadcasting), `out = requantize(acc, requant)`
+    /// with `requant.mult = choose_multiplier(s_a·s_b/s_out)`, per tensor.
+    MatMulInt8 {
+        zp_a: i32,
+        zp_b: i32,
+        requant: Requant,
     },
     /// int8 residual add.
     Add(AddParams),
@@ -402,7 +413,10 @@ impl Builder<'_> {
             } else if !linear
                 && rescale.is_none()
                 && self.g.value(v).ty.dtype.is_float()
-                && matches!(node.op, Op::Binary(BinaryOp::Add) | Op::Concat { .. })
+                && matches!(
+                    node.op,
+                    Op::Binary(BinaryOp::Add) | Op::Concat { .. } | Op::MatMul
+                )
             {
                 let q = self
                     .const_int8(v)
@@ -416,6 +430,29 @@ impl Builder<'_> {
             .ok_or_else(|| node_err(&self.g, n, "missing input"))?;
         match &node.op {
             Op::Conv(_) | Op::FullyConnected { .. } => self.linear(n, &node, out)?,
+            Op::MatMul => {
+                let b = node
+                    .input(1)
+                    .ok_or_else(|| node_err(&self.g, n, "missing input"))?;
+                let ((sa, za), (sb, zb)) = (self.int8_of(x0), self.int8_of(b));
+                let (so, zo) = self.act_params(out, n)?;
+                let m = choose_multiplier(sa as f64 * sb as f64 / so as f64, SCALE_BITS)
+                    .map_err(|e| node_err(&self.g, n, e.to_string()))?;
+                let requant = Requant::new_i8(m, zo, false)
+                    .map_err(|e| node_err(&self.g, n, e.to_string()))?;
+                self.nodes[n] = NodeQuant::MatMulInt8 {
+                    zp_a: za,
+                    zp_b: zb,
+                    requant,
+                };
+                self.set_output(
+                    out,
+                    Storage::Int8 {
+                        scale: so,
+                        zero_point: zo,
+                    },
+                );
+            }
             Op::Binary(BinaryOp::Add) => {
                 let (a, b) = (
                     x0,

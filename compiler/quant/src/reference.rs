@@ -263,6 +263,25 @@ fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<T
                 .collect();
             Ok(vec![tensor(out_dims(0), Data::I8(q))?])
         }
+        NodeQuant::MatMulInt8 {
+            zp_a,
+            zp_b,
+            requant,
+        } => {
+            let (a, b) = (req(ins, 0)?, req(ins, 1)?);
+            let acc = matmul_acc_i8(i8s(a)?, a.dims(), i8s(b)?, b.dims(), *zp_a, *zp_b)?;
+            let q: Vec<i8> = acc.iter().map(|&v| requantize(v, requant) as i8).collect();
+            let od = out_dims(0);
+            if od.iter().product::<usize>() != q.len() {
+                return Err(format!(
+                    "MatMul {:?}×{:?} gives {} elements, the output {od:?}",
+                    a.dims(),
+                    b.dims(),
+                    q.len()
+                ));
+            }
+            Ok(vec![tensor(od, Data::I8(q))?])
+        }
         NodeQuant::Add(p) => {
             let (a, b) = (req(ins, 0)?, req(ins, 1)?);
             let (av, bv) = (i8s(a)?, i8s(b)?);
@@ -499,6 +518,57 @@ fn fc_acc<T: Copy, A: Copy>(
     for row in x.chunks_exact(k) {
         for o in 0..nout {
             out.push(dot(row, &w[o * k..(o + 1) * k], bias[o]));
+        }
+    }
+    Ok(out)
+}
+
+/// int8 MatMul accumulators `Σ_k (a − zp_a)(b − zp_b)` (wrapping int32, k in
+/// index order) of `a [.., M, K]` and `b [.., K, N]` with numpy broadcasting
+/// of the batch dims; result `[batch.., M, N]` row-major.
+fn matmul_acc_i8(a: &[i8], ad: &[usize], b: &[i8], bd: &[usize], za: i32, zb: i32) -> R<Vec<i32>> {
+    if ad.len() < 2 || bd.len() < 2 {
+        return Err(format!(
+            "int8 MatMul {ad:?}×{bd:?}: both operands need rank ≥ 2"
+        ));
+    }
+    let (m, k) = (ad[ad.len() - 2], ad[ad.len() - 1]);
+    let (k2, n) = (bd[bd.len() - 2], bd[bd.len() - 1]);
+    if k != k2 || a.len() != ad.iter().product::<usize>() || b.len() != bd.iter().product::<usize>()
+    {
+        return Err(format!("int8 MatMul {ad:?}×{bd:?}: inner dims differ"));
+    }
+    let (ab, bb) = (&ad[..ad.len() - 2], &bd[..bd.len() - 2]);
+    let r = ab.len().max(bb.len());
+    let pad = |d: &[usize]| {
+        let mut v = vec![1; r - d.len()];
+        v.extend_from_slice(d);
+        v
+    };
+    let (pa, pb) = (pad(ab), pad(bb));
+    let mut ob = Vec::with_capacity(r);
+    for (&x, &y) in pa.iter().zip(&pb) {
+        if x != y && x != 1 && y != 1 {
+            return Err(format!(
+                "int8 MatMul {ad:?}×{bd:?}: batch dims do not broadcast"
+            ));
+        }
+        ob.push(x.max(y));
+    }
+    let pairs = broadcast(ab, bb, &ob)?;
+    let mut out = Vec::with_capacity(pairs.len() * m * n);
+    for (ia, ib) in pairs {
+        let (a0, b0) = (ia * m * k, ib * k * n);
+        for i in 0..m {
+            for j in 0..n {
+                let mut acc = 0i32;
+                for t in 0..k {
+                    let x = i32::from(a[a0 + i * k + t]) - za;
+                    let y = i32::from(b[b0 + t * n + j]) - zb;
+                    acc = acc.wrapping_add(x * y);
+                }
+                out.push(acc);
+            }
         }
     }
     Ok(out)

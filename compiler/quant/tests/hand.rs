@@ -390,3 +390,130 @@ fn concat_of_different_scales_by_hand() {
     assert_eq!(m, vec![0.5, 2.0, 1.0]);
     assert_eq!(out[0], vec![-32, -64, 0, -96, 127, -32]);
 }
+
+/// Runs `g` with precision overrides (else as [`run_int8`]).
+fn run_int8_with(
+    g: &Graph,
+    overrides: &[&str],
+    ranges: &[(gapc_ir::ValueId, f32, f32)],
+    inputs: Vec<(&str, Tensor)>,
+) -> (Vec<Vec<i64>>, gapc_quant::QuantizedGraph) {
+    let mut cal = Calibration::default();
+    for &(v, lo, hi) in ranges {
+        cal.stats.insert(v, stats(lo, hi));
+    }
+    let opts = QuantOptions {
+        overrides: overrides
+            .iter()
+            .map(|s| policy::parse_override(s).unwrap())
+            .collect(),
+        ..QuantOptions::default()
+    };
+    let a = policy::assign(g, &opts.overrides).unwrap();
+    let qg = quantize(g, &cal, &a, &opts).unwrap();
+    let inputs: Vec<(String, Tensor)> = inputs
+        .into_iter()
+        .map(|(n, t)| (n.to_string(), t))
+        .collect();
+    let out = run_reference(&qg, &inputs, &mut |_, _| {}).unwrap();
+    let q = out
+        .iter()
+        .map(|(_, t)| {
+            assert_eq!(t.dtype(), DType::I8);
+            t.data().to_i64_vec().unwrap()
+        })
+        .collect();
+    (q, qg)
+}
+
+/// int8 MatMul of two activations, correlation-like `A·Bᵀ` (B through an
+/// int8 Transpose): a ∈ [−2, 1.984375] (s = 1/64, zp = 0), b ∈ [−1, 14.9375]
+/// (s = 1/16, zp = −112), out ∈ [−8, 55.75] (s = 1/4, zp = −96):
+/// M = (1/64)(1/16)/(1/4) = 1/256, out = −96 + round_half_up(Σ_k c_a·c_b / 256).
+///   c_A = [[64, −32, 16], [8, 0, −128]]     (A = c/64)
+///   c_B = [[16, 32, −16], [48, 8, 239]]     (B = c/16)
+///   (0,0)  64·16 − 32·32 − 16·16     = −256   → −1      → −97
+///   (0,1)  64·48 − 32·8 + 16·239     = 6640   → 25.94   → −70
+///   (1,0)  8·16 + 0·32 + 128·16      = 2176   → 8.5 → 9 → −87
+///   (1,1)  8·48 + 0·8 − 128·239      = −30208 → −118    → −214 → −128 (clip)
+/// Integer zero points matter: with zp_b taken as 0, (0,0) would lose
+/// 112·Σ_k c_A = 112·48 = 5376, i.e. 21 steps.
+#[test]
+fn matmul_of_two_activations_by_hand() {
+    let mut g = Graph::new("mm");
+    let a = g.add_input("a", TensorType::new(DType::F32, Shape::known(&[2, 3])));
+    let b = g.add_input("b", TensorType::new(DType::F32, Shape::known(&[2, 3])));
+    let bt = value(&mut g, "bt", &[3, 2]);
+    let y = value(&mut g, "y", &[2, 2]);
+    g.add_node(
+        "bt",
+        Op::Transpose {
+            perm: Some(vec![1, 0]),
+        },
+        vec![Some(b)],
+        vec![bt],
+    );
+    g.add_node("mm", Op::MatMul, vec![Some(a), Some(bt)], vec![y]);
+    g.outputs.push(y);
+    // The default policy runs it in fp16; int8 on request.
+    let assigned = policy::assign(&g, &[]).unwrap();
+    assert_eq!(
+        assigned.node[g.order().last().unwrap()],
+        gapc_quant::Prec::Fp16
+    );
+    let ca = [64.0f32, -32.0, 16.0, 8.0, 0.0, -128.0];
+    let cb = [16.0f32, 32.0, -16.0, 48.0, 8.0, 239.0];
+    let (out, qg) = run_int8_with(
+        &g,
+        &["mm=int8"],
+        &[(a, -2.0, 1.984375), (b, -1.0, 14.9375), (y, -8.0, 55.75)],
+        vec![
+            ("a", f32_t(&[2, 3], ca.iter().map(|c| c / 64.0).collect())),
+            ("b", f32_t(&[2, 3], cb.iter().map(|c| c / 16.0).collect())),
+        ],
+    );
+    let NodeQuant::MatMulInt8 {
+        zp_a,
+        zp_b,
+        requant,
+    } = &qg.nodes[*g.order().last().unwrap()]
+    else {
+        panic!()
+    };
+    assert_eq!((*zp_a, *zp_b, requant.zero_point), (0, -112, -96));
+    assert_eq!(requant.mult.as_f64(), 1.0 / 256.0);
+    assert_eq!(out[0], vec![-97, -70, -87, -128]);
+}
+
+/// Batched int8 MatMul with a broadcast operand: A [2, 1, 2] · B [1, 2, 2]
+/// (scales as above, M = 1/256).
+///   c_A = [[16, 32]], [[−64, 8]];  c_B = [[16, −16], [64, 4]]
+///   batch 0: 16·16 + 32·64 = 2304 → 9 → −87;   16·(−16) + 32·4 = −128 → −0.5 → 0 → −96
+///   batch 1: −64·16 + 8·64 = −512 → −2 → −98;  −64·(−16) + 8·4 = 1056 → 4.125 → 4 → −92
+#[test]
+fn batched_matmul_broadcast_by_hand() {
+    let mut g = Graph::new("bmm");
+    let a = g.add_input("a", TensorType::new(DType::F32, Shape::known(&[2, 1, 2])));
+    let b = g.add_input("b", TensorType::new(DType::F32, Shape::known(&[1, 2, 2])));
+    let y = value(&mut g, "y", &[2, 1, 2]);
+    g.add_node("mm", Op::MatMul, vec![Some(a), Some(b)], vec![y]);
+    g.outputs.push(y);
+    let ca = [16.0f32, 32.0, -64.0, 8.0];
+    let cb = [16.0f32, -16.0, 64.0, 4.0];
+    let (out, _) = run_int8_with(
+        &g,
+        &["mm=int8"],
+        &[(a, -2.0, 1.984375), (b, -1.0, 14.9375), (y, -8.0, 55.75)],
+        vec![
+            (
+                "a",
+                f32_t(&[2, 1, 2], ca.iter().map(|c| c / 64.0).collect()),
+            ),
+            (
+                "b",
+                f32_t(&[1, 2, 2], cb.iter().map(|c| c / 16.0).collect()),
+            ),
+        ],
+    );
+    assert_eq!(out[0], vec![-87, -96, -98, -92]);
+}
