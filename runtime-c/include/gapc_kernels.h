@@ -169,6 +169,18 @@ typedef struct {
 } gapc_layernorm_f16_args_t;
 void gapc_layernorm_f16_kernel(void *args); /* splits rows */
 
+/* InstanceNorm over an HWC tile holding `channels` whole channels of hw
+ * pixels each: per channel c, layernorm of x[i*channels + c] with the
+ * scalars gamma[c], beta[c] (kernels::layernorm_f16 per channel). */
+typedef struct {
+    const gapc_f16_t *x;
+    const gapc_f16_t *gamma, *beta; /* [channels]: this tile's channels */
+    gapc_f16_t *y;
+    uint32_t hw, channels;
+    float eps;
+} gapc_instancenorm_f16_args_t;
+void gapc_instancenorm_f16_kernel(void *args); /* splits channels */
+
 typedef struct {
     const gapc_f16_t *x; /* [rows][n] */
     gapc_f16_t *y;       /* may alias x */
@@ -215,7 +227,8 @@ void gapc_scatter_f16(void *args);
 
 typedef enum {
     GAPC_EW_ADD = 0, GAPC_EW_SUB, GAPC_EW_MUL, GAPC_EW_DIV, /* binary */
-    GAPC_EW_EXP, GAPC_EW_SIGMOID, GAPC_EW_TANH, GAPC_EW_RSQRT, GAPC_EW_RECIP /* unary */
+    GAPC_EW_EXP, GAPC_EW_SIGMOID, GAPC_EW_TANH, GAPC_EW_RSQRT, GAPC_EW_RECIP, /* unary */
+    GAPC_EW_RELU /* x > 0 ? x : +0 (NaN -> +0), exact */
 } gapc_ew_op_t;
 typedef enum { GAPC_FT_F16 = 0, GAPC_FT_BF16 = 1 } gapc_ftype_t;
 /* y[i] = op(a[i], b[i]) or op(a[i]); b broadcasts when b_len divides n

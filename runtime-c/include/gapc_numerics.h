@@ -175,6 +175,11 @@ gapc_f16_t gapc_linear_f16(const gapc_f16_t *x, const gapc_f16_t *w, size_t n, g
 /* kernels::layernorm_f16 over one row of n; returns -1 if n == 0. y may alias x. */
 int gapc_layernorm_f16(const gapc_f16_t *x, const gapc_f16_t *gamma, const gapc_f16_t *beta, float eps,
                        size_t n, gapc_f16_t *y);
+/* The same over strided elements: x[i*x_stride], gamma/beta[i*gb_stride]
+ * (0: one scalar for the row, as InstanceNorm's per-channel scale), y[i*y_stride]. */
+int gapc_layernorm_f16_strided(const gapc_f16_t *x, size_t x_stride, const gapc_f16_t *gamma,
+                               const gapc_f16_t *beta, size_t gb_stride, float eps, size_t n,
+                               gapc_f16_t *y, size_t y_stride);
 /* kernels::softmax_f16 over one row of n (exp recomputed: same bits);
  * returns -1 if n == 0. y may alias x. */
 int gapc_softmax_f16(const gapc_f16_t *x, size_t n, gapc_f16_t *y);

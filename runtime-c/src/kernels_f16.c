@@ -23,6 +23,17 @@ void gapc_layernorm_f16_kernel(void *args)
     }
 }
 
+void gapc_instancenorm_f16_kernel(void *args)
+{
+    const gapc_instancenorm_f16_args_t *a = (const gapc_instancenorm_f16_args_t *)args;
+    uint32_t c0, c1;
+    gapc_core_split(a->channels, &c0, &c1);
+    for (uint32_t c = c0; c < c1; c++) {
+        (void)gapc_layernorm_f16_strided(a->x + c, a->channels, a->gamma + c, a->beta + c, 0, a->eps, a->hw,
+                                         a->y + c, a->channels);
+    }
+}
+
 void gapc_softmax_f16_kernel(void *args)
 {
     const gapc_softmax_f16_args_t *a = (const gapc_softmax_f16_args_t *)args;
@@ -110,6 +121,7 @@ static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_TANH: return gapc_tanh_f16(x);
     case GAPC_EW_RSQRT: return gapc_rsqrt_f16(x);
     case GAPC_EW_RECIP: return gapc_recip_f16(x);
+    case GAPC_EW_RELU: return gapc_f16_to_f32(x) > 0.0f ? x : 0;
     }
     return GAPC_F16_CANONICAL_NAN;
 }
@@ -126,6 +138,7 @@ static uint16_t ew_bf16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_TANH: return gapc_tanh_bf16(x);
     case GAPC_EW_RSQRT: return gapc_rsqrt_bf16(x);
     case GAPC_EW_RECIP: return gapc_recip_bf16(x);
+    case GAPC_EW_RELU: return gapc_bf16_to_f32(x) > 0.0f ? x : 0;
     }
     return GAPC_BF16_CANONICAL_NAN;
 }

@@ -569,6 +569,13 @@ gapc_f16_t gapc_linear_f16(const gapc_f16_t *x, const gapc_f16_t *w, size_t n, g
 int gapc_layernorm_f16(const gapc_f16_t *x, const gapc_f16_t *gamma, const gapc_f16_t *beta, float eps,
                        size_t n, gapc_f16_t *y)
 {
+    return gapc_layernorm_f16_strided(x, 1, gamma, beta, 1, eps, n, y, 1);
+}
+
+int gapc_layernorm_f16_strided(const gapc_f16_t *x, size_t x_stride, const gapc_f16_t *gamma,
+                               const gapc_f16_t *beta, size_t gb_stride, float eps, size_t n,
+                               gapc_f16_t *y, size_t y_stride)
+{
     if (n == 0) {
         return -1;
     }
@@ -576,19 +583,19 @@ int gapc_layernorm_f16(const gapc_f16_t *x, const gapc_f16_t *gamma, const gapc_
     float n_inv = gapc_recip_f32((float)n);
     float s = 0.0f;
     for (size_t i = 0; i < n; i++) {
-        s = s + gapc_f16_to_f32(x[i]);
+        s = s + gapc_f16_to_f32(x[i * x_stride]);
     }
     float mean = s * n_inv;
     float q = 0.0f;
     for (size_t i = 0; i < n; i++) {
-        float d = gapc_f16_to_f32(x[i]) - mean;
+        float d = gapc_f16_to_f32(x[i * x_stride]) - mean;
         q = q + d * d;
     }
     float rstd = gapc_rsqrt_f32(q * n_inv + eps);
     for (size_t i = 0; i < n; i++) {
-        float v = ((gapc_f16_to_f32(x[i]) - mean) * rstd) * gapc_f16_to_f32(gamma[i]) +
-                  gapc_f16_to_f32(beta[i]);
-        y[i] = gapc_f16_from_f32(v);
+        float v = ((gapc_f16_to_f32(x[i * x_stride]) - mean) * rstd) * gapc_f16_to_f32(gamma[i * gb_stride]) +
+                  gapc_f16_to_f32(beta[i * gb_stride]);
+        y[i * y_stride] = gapc_f16_from_f32(v);
     }
     return 0;
 }

@@ -763,6 +763,107 @@ fn map(
                 int("n", n),
             ];
         }
+        KernelKind::ClusterNormF16 => {
+            let Some(Op::InstanceNorm { epsilon, .. }) = op else {
+                return Err(format!("{op_name} on the fp16 norm kernel"));
+            };
+            let (x, gm, bt, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Input(1))?,
+                need(OperandRole::Input(2))?,
+                need(OperandRole::Output(0))?,
+            );
+            let (ih, iw, ch) = hwc(&x).ok_or("input is not a contiguous [1,H,W,C] tile")?;
+            if hwc(&y) != Some((ih, iw, ch)) || in_full_hw(g, k) != Some((ih, iw)) {
+                return Err("the norm tile does not hold whole channels".into());
+            }
+            if [x.dtype, gm.dtype, bt.dtype, y.dtype] != [DType::F16; 4] {
+                return Err("InstanceNorm operands are not f16".into());
+            }
+            let c0 = k.geometry.out_origin.last().copied().unwrap_or(0);
+            let full_c = gm.shape.iter().product::<u64>();
+            if c0 + ch > full_c {
+                return Err("scale/bias operand does not cover the tile's channels".into());
+            }
+            c.call = "fork";
+            c.args_type = "gapc_instancenorm_f16_args_t";
+            c.entry = "gapc_instancenorm_f16_kernel";
+            c.fields = vec![
+                ptr("x", "const gapc_f16_t", x.level, x.offset),
+                ptr("gamma", "const gapc_f16_t", gm.level, gm.offset + 2 * c0),
+                ptr("beta", "const gapc_f16_t", bt.level, bt.offset + 2 * c0),
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("hw", ih * iw),
+                int("channels", ch),
+                f32_bits("eps", *epsilon),
+            ];
+        }
+        KernelKind::ClusterElementwiseF16 => {
+            let (ew, binary) = match op {
+                Some(Op::Unary(u)) => (
+                    match u {
+                        gapc_ir::UnaryOp::Relu => "GAPC_EW_RELU",
+                        gapc_ir::UnaryOp::Sigmoid => "GAPC_EW_SIGMOID",
+                        gapc_ir::UnaryOp::Exp => "GAPC_EW_EXP",
+                        gapc_ir::UnaryOp::Tanh => "GAPC_EW_TANH",
+                        other => return Err(format!("{other:?}: no fp16 elementwise kernel")),
+                    },
+                    false,
+                ),
+                Some(Op::Binary(b)) => (
+                    match b {
+                        gapc_ir::BinaryOp::Add => "GAPC_EW_ADD",
+                        gapc_ir::BinaryOp::Sub => "GAPC_EW_SUB",
+                        gapc_ir::BinaryOp::Mul => "GAPC_EW_MUL",
+                        gapc_ir::BinaryOp::Div => "GAPC_EW_DIV",
+                        other => return Err(format!("{other:?}: no fp16 elementwise kernel")),
+                    },
+                    true,
+                ),
+                _ => return Err(format!("{op_name}: no fp16 elementwise kernel")),
+            };
+            let x = need(OperandRole::Input(0))?;
+            let y = need(OperandRole::Output(0))?;
+            let ftype = match (x.dtype, y.dtype) {
+                (DType::F16, DType::F16) => "GAPC_FT_F16",
+                (DType::BF16, DType::BF16) => "GAPC_FT_BF16",
+                _ => return Err("elementwise operands are not f16/bf16".into()),
+            };
+            let n: u64 = y.shape.iter().product();
+            if x.shape.iter().product::<u64>() != n
+                || !contiguous(x.shape, x.strides, 2)
+                || !contiguous(y.shape, y.strides, 2)
+            {
+                return Err("elementwise tiles are not contiguous and equal in size".into());
+            }
+            c.call = "fork";
+            c.args_type = "gapc_elementwise_args_t";
+            c.entry = "gapc_elementwise_f16";
+            c.fields = vec![
+                ptr("a", "const uint16_t", x.level, x.offset),
+                ptr("y", "uint16_t", y.level, y.offset),
+                int("n", n),
+                sym("op", ew),
+                sym("type", ftype),
+            ];
+            if binary {
+                let b = need(OperandRole::Input(1))?;
+                let nb: u64 = b.shape.iter().product();
+                if b.dtype != x.dtype || !contiguous(b.shape, b.strides, 2) {
+                    return Err("second operand is not a contiguous tile of the same type".into());
+                }
+                // Same size, or a trailing-dims broadcast (b[i % len]).
+                let trailing = nb > 0 && n % nb == 0 && {
+                    let bs: Vec<u64> = b.shape.iter().copied().skip_while(|&d| d == 1).collect();
+                    y.shape.ends_with(&bs)
+                };
+                if nb != n && !trailing {
+                    return Err(format!("broadcast of {:?} to {:?}", b.shape, y.shape));
+                }
+                c.fields.push(ptr("b", "const uint16_t", b.level, b.offset));
+                c.fields.push(int("b_len", if nb == n { 0 } else { nb }));
+            }
+        }
         KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
         KernelKind::ClusterElementwiseInt8 => {
             let num = numbers.ok_or("int8 elementwise needs the quantizer's parameters")?;

@@ -83,6 +83,28 @@ impl<'a> Numbers<'a> {
             .unwrap_or(0)
     }
 
+    /// The quantized graph's data for canonical constant `v` (int8/int32
+    /// after quantization, f16/bf16 after conversion), when it has one.
+    pub fn constant(&self, v: ValueId) -> Option<&'a gapc_ir::Tensor> {
+        (v.index() < self.qg.original_values)
+            .then(|| self.qg.graph.const_data(v))
+            .flatten()
+    }
+
+    /// Whether canonical constant `v` is read only by pass-through nodes
+    /// (a positive scalar folded into the output scale): the kernels never
+    /// read its bytes.
+    pub fn folded_constant(&self, v: ValueId) -> bool {
+        let g = &self.qg.graph;
+        let mut readers = g
+            .order()
+            .iter()
+            .filter(|&&n| g.node(n).inputs.contains(&Some(v)))
+            .peekable();
+        readers.peek().is_some()
+            && readers.all(|&n| matches!(self.qg.nodes.get(n), Some(NodeQuant::Passthrough)))
+    }
+
     /// Storage of canonical value `v`.
     pub fn storage(&self, v: ValueId) -> Option<&'a Storage> {
         (v.index() < self.qg.original_values)

@@ -58,7 +58,17 @@ pub fn build_blob(
             (Some(_), None) => {
                 Err("planner-packed data (weights/parameters) needs the quantizer's tables".into())
             }
-            (None, _) => constant_bytes(g, b.value, b.dtype),
+            // A constant in the type the buffer stores: the quantizer's form
+            // when it converted it (int8 operands of int8 nodes), else the graph's.
+            (None, Some(num)) => match b.value.and_then(|v| num.constant(v)) {
+                Some(t) if t.dtype() == b.dtype => tensor_bytes(t, b.dtype),
+                // Folded into a scale: no kernel reads these bytes.
+                _ if b.value.is_some_and(|v| num.folded_constant(v)) => {
+                    Ok(vec![0u8; b.bytes as usize])
+                }
+                _ => constant_bytes(g, b.value, b.dtype),
+            },
+            (None, None) => constant_bytes(g, b.value, b.dtype),
         };
         let data = match bytes {
             // Buffers are rounded up to the planner's alignment: zero tail.
@@ -108,6 +118,11 @@ fn constant_bytes(g: &Graph, v: Option<gapc_ir::ValueId>, dtype: DType) -> Resul
     let t: &Tensor = g
         .const_data(v)
         .ok_or_else(|| format!("value {v} is not a constant"))?;
+    tensor_bytes(t, dtype).map_err(|e| format!("value {v}: {e}"))
+}
+
+/// Little-endian bytes of `t` stored as `dtype`.
+fn tensor_bytes(t: &Tensor, dtype: DType) -> Result<Vec<u8>, String> {
     let mut o = Vec::new();
     match (t.data(), dtype) {
         (Data::F32(x), DType::F32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
@@ -124,14 +139,14 @@ fn constant_bytes(g: &Graph, v: Option<gapc_ir::ValueId>, dtype: DType) -> Resul
         (Data::I32(x), DType::I32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
         (Data::I64(x), DType::I32) => {
             for e in x {
-                let n = i32::try_from(*e)
-                    .map_err(|_| format!("value {v}: {e} does not fit the int32 storage"))?;
+                let n =
+                    i32::try_from(*e).map_err(|_| format!("{e} does not fit the int32 storage"))?;
                 o.extend(n.to_le_bytes());
             }
         }
         (d, dt) => {
             return Err(format!(
-                "value {v} holds {} data and the buffer stores {dt}: a quantized form the \
+                "it holds {} data and the buffer stores {dt}: a quantized form the \
                  quantizer supplies",
                 data_name(d)
             ))
