@@ -2,8 +2,8 @@
 //! policy file and from `--precision GLOB=TYPE`.
 
 use crate::QuantError;
-use gapc_ir::{BinaryOp, Graph, NodeId, Op, UnaryOp};
-use std::collections::BTreeMap;
+use gapc_ir::{BinaryOp, Graph, NodeId, Op, UnaryOp, ValueId};
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Arithmetic a node runs with in the quantized graph.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
@@ -137,9 +137,42 @@ pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
     }
 }
 
+/// Conv/FC nodes whose output is read only by LayerNorms (and is no graph
+/// output). Their int8 output rounding is what the LayerNorm amplifies:
+/// TinyDEVO's `corr.2` → `corr.3` costs delta 4.2 dB in int8
+/// (docs/quantization.md, "Default policy").
+fn feeds_only_layernorm(g: &Graph) -> BTreeSet<NodeId> {
+    let mut readers: BTreeMap<ValueId, Vec<NodeId>> = BTreeMap::new();
+    for &n in g.order() {
+        for &v in g.node(n).inputs.iter().flatten() {
+            readers.entry(v).or_default().push(n);
+        }
+    }
+    g.order()
+        .iter()
+        .copied()
+        .filter(|&n| {
+            let node = g.node(n);
+            matches!(node.op, Op::Conv(_) | Op::FullyConnected { .. })
+                && node.outputs.iter().all(|o| {
+                    !g.outputs.contains(o)
+                        && readers.get(o).is_some_and(|r| {
+                            r.iter()
+                                .all(|&m| matches!(g.node(m).op, Op::LayerNorm { .. }))
+                        })
+                })
+        })
+        .collect()
+}
+
 /// What the default policy says for one op, given whether any of its float
 /// activation inputs is stored as a float type (`None`: all int8 or none).
-fn default_for(g: &Graph, n: NodeId, float_in: Option<Prec>) -> Prec {
+fn default_for(
+    g: &Graph,
+    n: NodeId,
+    float_in: Option<Prec>,
+    before_layernorm: &BTreeSet<NodeId>,
+) -> Prec {
     let node = g.node(n);
     let follow = |g: &Graph| {
         if let Some(p) = float_in {
@@ -151,6 +184,7 @@ fn default_for(g: &Graph, n: NodeId, float_in: Option<Prec>) -> Prec {
         }
     };
     match &node.op {
+        Op::Conv(_) | Op::FullyConnected { .. } if before_layernorm.contains(&n) => Prec::Fp16,
         Op::Conv(_) | Op::FullyConnected { .. } => Prec::Int8,
         // Gemm/MatMul left after canonicalization multiply two activations:
         // fp16 by default (int8 MatMul on request; docs/quantization.md says why).
@@ -194,6 +228,7 @@ pub fn assign(g: &Graph, overrides: &[Override]) -> Result<Assignment, QuantErro
         ..Assignment::default()
     };
     let mut used = vec![false; overrides.len()];
+    let before_layernorm = feeds_only_layernorm(g);
     let mut value_prec: BTreeMap<gapc_ir::ValueId, Prec> = BTreeMap::new();
     for &n in g.order() {
         let node = g.node(n);
@@ -208,7 +243,7 @@ pub fn assign(g: &Graph, overrides: &[Override]) -> Result<Assignment, QuantErro
                 }
             }
         }
-        let mut prec = default_for(g, n, float_in);
+        let mut prec = default_for(g, n, float_in, &before_layernorm);
         if let Some(i) = overrides
             .iter()
             .rposition(|o| glob_match(&o.glob, &node.name))
@@ -272,6 +307,55 @@ mod tests {
         assert!(!glob_match("a*b*c", "aXXbYY"));
         assert!(glob_match("exact", "exact"));
         assert!(!glob_match("exact", "exactly"));
+    }
+
+    /// x → fc1 → LayerNorm; x → fc2 → (LayerNorm, Relu); fc3 → graph output.
+    #[test]
+    fn fc_read_only_by_layernorm_defaults_to_fp16() {
+        use gapc_ir::{Activation, DType, Shape, Tensor, TensorType};
+        let mut g = Graph::new("ln");
+        let ty = TensorType::new(DType::F32, Shape::known(&[2, 4]));
+        let x = g.add_input("x", ty.clone());
+        let w = g.add_const("w", Tensor::from_f32(vec![4, 4], vec![0.5; 16]).unwrap());
+        let gamma = g.add_const("g", Tensor::from_f32(vec![4], vec![1.0; 4]).unwrap());
+        let fc = |g: &mut Graph, name: &str| {
+            let y = g.add_value(format!("{name}.y"), ty.clone());
+            g.add_node(
+                name,
+                Op::FullyConnected {
+                    activation: Activation::None,
+                },
+                vec![Some(x), Some(w)],
+                vec![y],
+            );
+            y
+        };
+        let ln = |g: &mut Graph, name: &str, v| {
+            let y = g.add_value(format!("{name}.y"), ty.clone());
+            let op = Op::LayerNorm {
+                axis: -1,
+                epsilon: 1e-5,
+            };
+            g.add_node(name, op, vec![Some(v), Some(gamma)], vec![y]);
+            y
+        };
+        let h1 = fc(&mut g, "fc1");
+        let o1 = ln(&mut g, "ln1", h1);
+        let h2 = fc(&mut g, "fc2");
+        let o2 = ln(&mut g, "ln2", h2);
+        let r = g.add_value("r", ty.clone());
+        g.add_node("relu", Op::Unary(UnaryOp::Relu), vec![Some(h2)], vec![r]);
+        let o3 = fc(&mut g, "fc3");
+        g.outputs.extend([o1, o2, r, o3]);
+        let a = assign(&g, &[]).unwrap();
+        let prec = |name: &str| {
+            let n = g.order().iter().find(|&&n| g.node(n).name == name).unwrap();
+            a.node[n]
+        };
+        assert_eq!(prec("fc1"), Prec::Fp16);
+        assert_eq!(prec("fc2"), Prec::Int8, "also read by a ReLU");
+        assert_eq!(prec("fc3"), Prec::Int8, "a graph output");
+        assert_eq!(prec("relu"), Prec::Int8);
     }
 
     #[test]

@@ -66,21 +66,27 @@ fn precision_override_reaches_the_quantized_graph() {
     let g = graph();
     let samples = random_samples(&g, 3).unwrap();
     let cal = calibrate(&g, &samples, &mut |_, _| {}).unwrap();
+    let (f, head) = (node(&g, "/fnet/fc"), node(&g, "/head/fc"));
+    // Default: an FC read only by a LayerNorm runs in fp16, the head in int8.
+    let default = QuantOptions::default();
+    let qd = quantize(&g, &cal, &assign(&g, &[]).unwrap(), &default).unwrap();
+    assert_eq!(qd.prec[&f], Prec::Fp16);
+    assert_eq!(qd.values[g.node(f).outputs[0]], Storage::F16);
+    assert_eq!(qd.prec[&head], Prec::Int8);
+
     let opts = QuantOptions {
-        overrides: vec![parse_override("/fnet/*=fp16").unwrap()],
+        overrides: vec![parse_override("/fnet/fc=int8").unwrap()],
         ..QuantOptions::default()
     };
     let a = assign(&g, &opts.overrides).unwrap();
     assert!(a.notices.is_empty(), "{:?}", a.notices);
     let qg = quantize(&g, &cal, &a, &opts).unwrap();
-    let (f, head) = (node(&g, "/fnet/fc"), node(&g, "/head/fc"));
-    assert_eq!(qg.prec[&f], Prec::Fp16);
-    assert_eq!(qg.values[g.node(f).outputs[0]], Storage::F16);
+    assert_eq!(qg.prec[&f], Prec::Int8);
+    assert!(matches!(
+        qg.values[g.node(f).outputs[0]],
+        Storage::Int8 { .. }
+    ));
     assert_eq!(qg.prec[&head], Prec::Int8);
-
-    let default = QuantOptions::default();
-    let qd = quantize(&g, &cal, &assign(&g, &[]).unwrap(), &default).unwrap();
-    assert_eq!(qd.prec[&f], Prec::Int8);
     // The override changes the computed result, not just the labels.
     let run = |q| {
         run_reference(q, &samples[0], &mut |_, _| {}).unwrap()[0]

@@ -116,16 +116,27 @@ fn update_graph_calibrated_at_424_edges_quantizes_at_4848() {
         extra.len() == 4 && extra.iter().all(|k| k.contains("ConstantOfShape")),
         "{extra:?}"
     );
-    // The report at the test data's dims is the one measured before the
-    // transfer existed (docs/quantization.md: net_out 26.92, delta 22.76, weight 42.93).
+    // The report at the test data's dims is the one the old path gave: the
+    // calibration used as it is, which was only valid because canonicalizing at
+    // 424 and 1616 edges happens to number the values identically.
     let test = common::samples(&g1616, "data/tinydevo_update/test.npz");
     let r = evaluate(&g1616, &q1616, &test, &mut |_, _| {}).unwrap();
+    assert_eq!(g424.values.len(), g1616.values.len());
+    for (v, val) in g1616.values.iter() {
+        assert_eq!(val.name, g424.value(v).name);
+    }
+    let a = gapc_quant::policy::assign(&g1616, &opts.overrides).unwrap();
+    let old = gapc_quant::quantize(&g1616, &cal, &a, &opts).unwrap();
+    let r_old = evaluate(&g1616, &old, &test, &mut |_, _| {}).unwrap();
+    assert_eq!(r.to_markdown(), r_old.to_markdown());
+    // Measured with the default policy (docs/quantization.md): net_out 31.16,
+    // delta 27.17, weight 46.87 dB.
     let got: BTreeMap<&str, f64> = r
         .outputs
         .iter()
         .map(|o| (o.name.as_str(), o.sqnr_db.unwrap_or(f64::INFINITY)))
         .collect();
-    for (name, want) in [("net_out", 26.92), ("delta", 22.76), ("weight", 42.93)] {
+    for (name, want) in [("net_out", 31.16), ("delta", 27.17), ("weight", 46.87)] {
         assert!((got[name] - want).abs() < 0.006, "{name}: {got:?}");
     }
 }
