@@ -50,8 +50,8 @@ pub(crate) fn window_reach(
     k: u32,
     dil: u32,
 ) -> Result<(), Error> {
-    let reach = u64::from(out.saturating_sub(1)) * u64::from(stride)
-        + u64::from(k.saturating_sub(1)) * u64::from(dil);
+    let reach = (u64::from(out.saturating_sub(1)) * u64::from(stride))
+        .saturating_add(u64::from(k.saturating_sub(1)) * u64::from(dil));
     if reach > i32::MAX as u64 {
         return Err(Error::Shape {
             kernel,

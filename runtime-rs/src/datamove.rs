@@ -58,8 +58,8 @@ pub fn copy_nd(a: &CopyNd<'_>, dst: &mut [u8], split: Split) -> Result<(), Error
     let dst_need = usize::try_from(dst_need).map_err(|_| too_big)?;
     check::operand(K, "src", src_need, a.src.len())?;
     check::operand(K, "dst", dst_need, dst.len())?;
-    if src_need == 0 {
-        return Ok(()); // empty index space
+    if src_need == 0 || elem == 0 {
+        return Ok(()); // empty index space or elements
     }
     // Odometer over the inner dims, innermost fastest; offsets stay below
     // the reaches checked above.

@@ -88,6 +88,9 @@ pub fn layernorm_f16_kernel(a: &LayerNormF16<'_>, y: &mut [u8], split: Split) ->
     let row = rows_bytes(K, 1, a.n)?;
     check::operand(K, "gamma", row, a.gamma.len())?;
     check::operand(K, "beta", row, a.beta.len())?;
+    if total == 0 {
+        return Ok(());
+    }
     let n = a.n as usize;
     for r in split.range(a.rows as usize) {
         let Some(s) = layernorm_stats(a.x.bytes(y, 2 * r * n..2 * (r + 1) * n), a.eps) else {
@@ -120,6 +123,9 @@ pub fn softmax_f16_kernel(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Res
     let total = rows_bytes(K, a.rows, a.n)?;
     a.x.check(K, total)?;
     check::operand(K, "y", total, y.len())?;
+    if total == 0 {
+        return Ok(());
+    }
     let n = a.n as usize;
     for r in split.range(a.rows as usize) {
         let Some(s) = softmax_stats(a.x.bytes(y, 2 * r * n..2 * (r + 1) * n)) else {
@@ -158,6 +164,9 @@ pub fn fc_f16_kernel(a: &FcF16<'_>, y: &mut [u8], split: Split) -> Result<(), Er
     check::operand(K, "y", rows_bytes(K, a.m, a.n)?, y.len())?;
     if let Some(b) = a.bias {
         check::operand(K, "bias", rows_bytes(K, 1, a.n)?, b.len())?;
+    }
+    if a.m == 0 || a.n == 0 {
+        return Ok(());
     }
     let (k, n) = (a.k as usize, a.n as usize);
     let features = split.range(n);

@@ -189,6 +189,9 @@ pub fn conv_i8(a: &ConvI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error
         out.len(),
     )?;
     a.params.check(K, a.out_c as usize)?;
+    if a.out_h == 0 || a.out_w == 0 || a.out_c == 0 {
+        return Ok(()); // no output: nothing to compute (loops would run idle)
+    }
 
     let (in_h, in_w, in_c) = (i64::from(a.in_h), i64::from(a.in_w), a.in_c as usize);
     let (out_w, out_c) = (a.out_w as usize, a.out_c as usize);
@@ -199,7 +202,9 @@ pub fn conv_i8(a: &ConvI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error
                 let g = oc / ocg; // ocg > 0 whenever out_c > 0
                 let mut acc = a.params.bias(oc) as u32;
                 let wo = oc * filter;
-                for ky in 0..a.k_h as usize {
+                // Without input channels there are no taps (however large the window).
+                let k_h = if icg == 0 { 0 } else { a.k_h as usize };
+                for ky in 0..k_h {
                     let iy =
                         (oy as i64) * i64::from(a.stride_h) + (ky as i64) * i64::from(dh) - pad_top;
                     for kx in 0..k_w {
@@ -269,6 +274,9 @@ pub fn fc_i8(a: &FcI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error> {
         out.len(),
     )?;
     a.params.check(K, n)?;
+    if m == 0 || n == 0 {
+        return Ok(());
+    }
     let features = split.range(n);
     for row in 0..m {
         let xs = a.input.get(row * k..(row + 1) * k).unwrap_or(&[]);
@@ -345,6 +353,9 @@ pub fn pool_i8(a: &PoolI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error
         let taps = check::product(K, "window size overflows", &[a.k_h, a.k_w])?;
         check::operand(K, "rq_by_count", taps.saturating_add(1), rq_by_count.len())?;
     }
+    if a.out_h == 0 || a.out_w == 0 || a.c == 0 {
+        return Ok(());
+    }
     let (in_h, in_w, c) = (i64::from(a.in_h), i64::from(a.in_w), a.c as usize);
     let out_w = a.out_w as usize;
     for oy in split.range(a.out_h as usize) {
@@ -357,8 +368,9 @@ pub fn pool_i8(a: &PoolI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error
                     PoolKind::Avg { zp_in, .. } | PoolKind::AvgByCount { zp_in, .. } => zp_in,
                 };
                 let (mut best, mut sum, mut count) = (-128i32, 0u32, 0usize);
-                for iy in (y0..y0 + i64::from(a.k_h)).filter(|&iy| iy >= 0 && iy < in_h) {
-                    for ix in (x0..x0 + i64::from(a.k_w)).filter(|&ix| ix >= 0 && ix < in_w) {
+                // The window clipped to the input (same elements, same order).
+                for iy in y0.max(0)..(y0 + i64::from(a.k_h)).min(in_h) {
+                    for ix in x0.max(0)..(x0 + i64::from(a.k_w)).min(in_w) {
                         let i = (iy as usize * a.in_w as usize + ix as usize) * c + ch;
                         let v = load(a.input, I8Type::S8, i);
                         best = best.max(v);
@@ -453,6 +465,9 @@ pub fn concat_i8(a: &ConcatI8<'_>, out: &mut [u8], split: Split) -> Result<(), E
         check::product(K, "output size overflows", &[a.pixels, a.out_c])?,
         out.len(),
     )?;
+    if a.in_c == 0 {
+        return Ok(());
+    }
     let (in_c, out_c, off) = (a.in_c as usize, a.out_c as usize, a.c_offset as usize);
     for p in split.range(a.pixels as usize) {
         let xs = a.input.get(p * in_c..(p + 1) * in_c).unwrap_or(&[]);
