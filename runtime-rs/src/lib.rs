@@ -35,3 +35,28 @@ pub mod split;
 
 pub use error::{Error, FoldError, Level, Ne16Error};
 pub use split::{team, Split};
+
+/// Everything a generated schedule calls: kernels and their argument
+/// types, the machine, splits, errors and the parameter structs. The
+/// scalar numerics stay in [`numerics`] (their names are not kernels').
+pub mod prelude {
+    pub use crate::convert::{convert, Convert, Cvt};
+    pub use crate::datamove::{copy_nd, CopyNd};
+    pub use crate::error::{Error, Level};
+    pub use crate::kernels_f16::{
+        elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel, scatter_f16,
+        softmax_f16_kernel, Elementwise, EwOp, FcF16, FloatType, Gather, Input, LayerNormF16,
+        ScatterF16, ScatterKind, SoftmaxF16,
+    };
+    pub use crate::kernels_i8::{
+        add_i8_kernel, concat_i8, conv_i8, fc_i8, pool_i8, AddI8, ChannelParams, ConcatI8, ConvI8,
+        FcI8, I8Type, PoolI8, PoolKind,
+    };
+    pub use crate::memory::{split_io, Dma, Memory};
+    pub use crate::ne16::{
+        ne16_check, ne16_run, ne16_shift_input, ne16_shift_input_in_place, Ne16Job, Ne16Mode,
+        Ne16Params, Ne16Slots,
+    };
+    pub use crate::numerics::{AddParams, Bf16, Ne16Norm, Ne16Out, Requant, ScaleBits, F16};
+    pub use crate::split::{team, Split};
+}

@@ -2,11 +2,8 @@
 //! borrows, and a small L2 → L1 → kernel → L2 pipeline like an emitted
 //! schedule runs it.
 
-use gapc_rt::kernels_i8::{pool_i8, PoolI8, PoolKind};
 use gapc_rt::le;
-use gapc_rt::memory::{split_io, Dma, Memory};
-use gapc_rt::numerics::F16;
-use gapc_rt::{team, Error, Level};
+use gapc_rt::prelude::*; // what a generated schedule imports
 
 #[test]
 fn two_d_transfer_copies_rows_with_both_strides() {

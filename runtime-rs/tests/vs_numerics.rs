@@ -471,3 +471,51 @@ fn rows_match_reference_on_typed_and_byte_rows() {
     assert!(rt::softmax_f16(&[], &mut []).is_err());
     assert!(rt::layernorm_f16(&[F16(0)], &[], &[F16(0)], 0.0, &mut [F16(0)]).is_err());
 }
+
+#[test]
+fn requantize_hwc_matches_reference_and_checks_ranges() {
+    let mut r = Rng(5);
+    let acc: Vec<i32> = (0..4 * 37).map(|_| r.u32() as i32 >> 12).collect();
+    let params: Vec<rt::Requant> = (0..4)
+        .map(|c| rt::Requant {
+            scale: 1 + r.u32() % 255,
+            shift: 8 + c as u8,
+            zero_point: c,
+            qmin: if c == 2 { c } else { -128 },
+            qmax: 127,
+        })
+        .collect();
+    let rp: Vec<refn::int8::Requant> = params.iter().map(ref_requant).collect();
+    let mut out = vec![0i8; acc.len()];
+    rt::requantize_hwc_i8(&acc, &params, &mut out).unwrap();
+    assert_eq!(out, refn::int8::requantize_hwc_i8(&acc, &rp).unwrap());
+    let u8p: Vec<rt::Requant> = params
+        .iter()
+        .map(|p| rt::Requant {
+            qmin: 0,
+            qmax: 255,
+            zero_point: 100,
+            ..*p
+        })
+        .collect();
+    let u8r: Vec<refn::int8::Requant> = u8p.iter().map(ref_requant).collect();
+    let mut outu = vec![0u8; acc.len()];
+    rt::requantize_hwc_u8(&acc, &u8p, &mut outu).unwrap();
+    assert_eq!(outu, refn::int8::requantize_hwc_u8(&acc, &u8r).unwrap());
+    assert!(
+        rt::requantize_hwc_i8(&acc[..5], &params, &mut out).is_err(),
+        "not a multiple of C"
+    );
+    assert!(
+        rt::requantize_hwc_i8(&acc, &u8p, &mut out).is_err(),
+        "uint8 range into int8"
+    );
+    assert!(
+        rt::requantize_hwc_i8(&acc, &params, &mut out[..7]).is_err(),
+        "short output"
+    );
+    assert!(
+        rt::requantize_hwc_u8(&acc, &[], &mut outu).is_err(),
+        "no channels"
+    );
+}
