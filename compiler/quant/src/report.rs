@@ -1,10 +1,11 @@
 //! Accuracy report: per-layer and per-output SQNR, max abs error and storage
 //! type, measured against the f32 interpreter on held-out samples.
 
-use crate::ptq::QuantizedGraph;
+use crate::ptq::{QuantizedGraph, Storage};
 use crate::reference::{run_reference, to_f32};
 use crate::QuantError;
 use gapc_ir::{EntityRef, Graph, NodeId, Tensor, ValueId};
+use half::bf16;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
@@ -20,6 +21,13 @@ pub struct ErrorStats {
     pub sqnr_db: Option<f64>,
     pub max_abs_err: f64,
     pub max_abs_ref: f64,
+    /// Elements whose reference lies beyond the storage type's finite range
+    /// and whose quantized value is the infinity of the same sign (a −FLT_MAX
+    /// sentinel in fp16: the init of a max-scatter). Left out of the SQNR.
+    pub saturated: usize,
+    /// Largest finite magnitude of the storage type (∞ for f32/int8).
+    #[serde(skip)]
+    finite_max: f64,
     #[serde(skip)]
     sig: f64,
     #[serde(skip)]
@@ -31,6 +39,10 @@ impl ErrorStats {
         for (&a, &b) in r.iter().zip(q) {
             let (a, b) = (a as f64, b as f64);
             if !a.is_finite() {
+                continue;
+            }
+            if b.is_infinite() && b.signum() == a.signum() && a.abs() > self.finite_max {
+                self.saturated += 1;
                 continue;
             }
             let d = if b.is_finite() { a - b } else { f64::INFINITY };
@@ -78,6 +90,7 @@ pub fn evaluate(
         .map(|&o| ErrorStats {
             name: g.value(o).name.clone(),
             storage: qg.values[o].name(),
+            finite_max: finite_max(&qg.values[o]),
             ..ErrorStats::default()
         })
         .collect();
@@ -109,6 +122,7 @@ pub fn evaluate(
                         .unwrap_or("f32")
                         .to_string(),
                     storage: qg.values[v].name(),
+                    finite_max: finite_max(&qg.values[v]),
                     ..ErrorStats::default()
                 });
                 e.add(r, &x);
@@ -146,6 +160,14 @@ pub fn evaluate(
         weight_bits: qg.weight_bits,
         ..QuantReport::default()
     })
+}
+
+fn finite_max(s: &Storage) -> f64 {
+    match s {
+        Storage::F16 => 65504.0,
+        Storage::BF16 => bf16::MAX.to_f64(),
+        _ => f64::INFINITY,
+    }
 }
 
 fn db(x: Option<f64>) -> String {
@@ -215,6 +237,21 @@ impl QuantReport {
                 e.max_abs_err
             );
         }
+        let saturated: Vec<&ErrorStats> = self
+            .outputs
+            .iter()
+            .chain(&self.layers)
+            .filter(|e| e.saturated > 0)
+            .collect();
+        if !saturated.is_empty() {
+            let _ = writeln!(
+                s,
+                "\n## Saturated sentinels (left out of the SQNR)\n\n| value | storage | elements |\n|---|---|---|"
+            );
+            for e in saturated {
+                let _ = writeln!(s, "| {} | {} | {} |", e.name, e.storage, e.saturated);
+            }
+        }
         if !self.notices.is_empty() {
             let _ = writeln!(s, "\n## Notices\n");
             for n in &self.notices {
@@ -222,5 +259,34 @@ impl QuantReport {
             }
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_sign_infinity_beyond_the_storage_range_is_a_saturated_sentinel() {
+        let mut e = ErrorStats {
+            finite_max: finite_max(&Storage::F16),
+            ..ErrorStats::default()
+        };
+        e.add(&[-3.4e38, 1.0], &[f32::NEG_INFINITY, 1.0]);
+        e.finish();
+        assert_eq!((e.saturated, e.sqnr_db), (1, None));
+        // The wrong sign, or a reference the storage can hold, is an error.
+        e.add(&[-3.4e38, 100.0], &[f32::INFINITY, f32::INFINITY]);
+        e.finish();
+        assert_eq!(e.saturated, 1);
+        assert_eq!(e.sqnr_db, Some(f64::NEG_INFINITY));
+        // f32/int8 storage has no sentinel rule.
+        let mut e = ErrorStats {
+            finite_max: finite_max(&Storage::F32),
+            ..ErrorStats::default()
+        };
+        e.add(&[-3.4e38], &[f32::NEG_INFINITY]);
+        e.finish();
+        assert_eq!((e.saturated, e.sqnr_db), (0, Some(f64::NEG_INFINITY)));
     }
 }
