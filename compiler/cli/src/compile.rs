@@ -114,6 +114,24 @@ pub fn precisions_for_graph(g: &Graph, p: gapc_program::Precisions) -> gapc_prog
     out
 }
 
+/// int8 conv/linear nodes whose quantized parameters NE16 cannot compute
+/// exactly (its normquant keeps 32 bits of `acc·scale`), by ONNX name, with
+/// the reason; the planner keeps them on the cluster.
+pub fn ne16_inexact(
+    g: &Graph,
+    qg: &gapc_quant::QuantizedGraph,
+) -> std::collections::BTreeMap<String, String> {
+    g.order()
+        .iter()
+        .filter(|&&n| matches!(qg.nodes.get(n), Some(gapc_quant::NodeQuant::Linear { .. })))
+        .filter_map(|&n| {
+            gapc_codegen::ne16_exact(qg, n)
+                .err()
+                .map(|why| (g.node(n).name.clone(), why))
+        })
+        .collect()
+}
+
 /// A C identifier from a model path: the file stem with every other
 /// character replaced by '_' (and a leading '_' before a digit).
 pub fn net_name_of(model: &std::path::Path) -> String {

@@ -321,16 +321,7 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
             .map(compile::parse_bytes)
             .transpose()?,
         // NE16 runs a layer only where it computes the quantized layer exactly.
-        ne16_inexact: g
-            .order()
-            .iter()
-            .filter(|&&n| matches!(qg.nodes.get(n), Some(gapc_quant::NodeQuant::Linear { .. })))
-            .filter_map(|&n| {
-                gapc_codegen::ne16_exact(&qg, n)
-                    .err()
-                    .map(|why| (g.node(n).name.clone(), why))
-            })
-            .collect(),
+        ne16_inexact: compile::ne16_inexact(&g, &qg),
     };
     let planned = gapc_plan::plan_full(&g, &precisions, &target, &opts)
         .with_context(|| format!("cannot plan '{}' for {}", a.model.display(), a.target))?;

@@ -1,0 +1,129 @@
+//! `gapc compile --verify` end to end: the emitted C is built on the host
+//! (plain and ASan/UBSan), run, and must equal the quantized reference bit
+//! for bit with a job log equal to the Program. Needs gcc and make; fails
+//! (does not skip) without them.
+
+use gapc_cli::{compile, load, quantize::QuantFlags};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Runs `gapc compile MODEL -o <tmp> --verify ARGS`; returns stdout.
+fn compile_verify(model: &str, args: &[&str]) -> String {
+    let out = tempfile::tempdir().unwrap();
+    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+        .arg("compile")
+        .arg(repo().join(model))
+        .arg("-o")
+        .arg(out.path())
+        .arg("--verify")
+        .args(args)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&r.stdout).into_owned();
+    assert!(
+        r.status.success(),
+        "{model}: gapc compile --verify failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(
+        out.path().join("c/network.c").is_file()
+            && out.path().join("c/runtime/src/numerics.c").is_file(),
+        "{model}: OUT/c is incomplete"
+    );
+    stdout
+}
+
+fn verified_line(stdout: &str) -> &str {
+    stdout
+        .lines()
+        .find(|l| l.starts_with("verified: "))
+        .unwrap_or_else(|| panic!("no 'verified:' line in:\n{stdout}"))
+}
+
+#[test]
+fn thirdparty_cnns_verify_bit_exact() {
+    for m in [
+        "models/thirdparty/tf2onnx_cnn/model.onnx",
+        "models/thirdparty/tf2onnx_mlp/model.onnx",
+        "models/thirdparty/torch_resnetish_ts/model.onnx",
+        "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx",
+    ] {
+        let s = compile_verify(m, &["--calib", "random:2"]);
+        let line = verified_line(&s);
+        assert!(
+            line.contains("main_host, main_host_sanitize"),
+            "{m}: {line}"
+        );
+    }
+}
+
+#[test]
+fn c_arrays_weights_verify_too() {
+    let s = compile_verify(
+        "models/thirdparty/tf2onnx_cnn/model.onnx",
+        &["--calib", "random:2", "--weights", "c-arrays"],
+    );
+    verified_line(&s);
+}
+
+/// The biggest check CI runs: 12k jobs, three outputs, InstanceNorm, NE16-free
+/// int8 convs, fp16 elementwise. Takes minutes (gcc on a 3.6 MB network.c).
+#[test]
+fn tinydevo_patchifier_verifies_bit_exact() {
+    let s = compile_verify(
+        "models/onnx/tinydevo_240x180_patchifier.onnx",
+        &["--calib", "random:2"],
+    );
+    let line = verified_line(&s);
+    assert!(line.contains("3 outputs"), "{line}");
+}
+
+/// The checker itself can fail: one flipped weight byte must be reported as
+/// an output mismatch naming the output.
+#[test]
+fn verify_reports_a_corrupted_weight() {
+    let model = repo().join("models/thirdparty/tf2onnx_cnn/model.onnx");
+    let mut g = load::load_model(&model).unwrap().graph;
+    let opts = load::canon_options(load::metadata_dims(&g), gapc_ir::Layout::Nhwc);
+    gapc_passes::canonicalize(&mut g, &opts, &mut |_, _| {}).unwrap();
+    let flags = QuantFlags {
+        calib: Some("random:2".into()),
+        precision: vec![],
+        policy: None,
+        weight_bits: 8,
+        observer: "minmax".into(),
+    };
+    let (qg, _, _) = gapc_cli::quantize::quantize_graph(&g, &flags).unwrap();
+    let precs = compile::precisions_for_graph(&g, gapc_quant::precisions(&qg));
+    let target = gapc_target::Target::builtin("gap9").unwrap();
+    let popts = gapc_plan::PlanOptions {
+        ne16_inexact: compile::ne16_inexact(&g, &qg),
+        ..Default::default()
+    };
+    let planned = gapc_plan::plan_full(&g, &precs, &target, &popts).unwrap();
+    let eo = gapc_codegen::EmitOptions::new("net", gapc_codegen::WeightsMode::Binary);
+    let mut files = gapc_codegen::emit_c(&planned.program, &planned.graph, Some(&qg), &eo).unwrap();
+    let inputs = gapc_quant::random_samples(&g, 1).unwrap().remove(0);
+    // Unmodified: passes (plain build only, to keep the test short).
+    gapc_cli::verify::verify(&planned.program, &qg, &files, &inputs, false).unwrap();
+    let blob = files
+        .iter_mut()
+        .find(|(p, _)| p.as_os_str() == "weights.bin")
+        .unwrap();
+    // The last weights buffer is the final FC's parameters; flip its first bias byte.
+    let n = blob.1.len();
+    for b in blob.1.iter_mut().take(n).skip(n.saturating_sub(64)) {
+        *b ^= 0x5a;
+    }
+    let err = gapc_cli::verify::verify(&planned.program, &qg, &files, &inputs, false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("differs from the quantized reference"),
+        "{err}"
+    );
+}
