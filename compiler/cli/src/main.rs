@@ -300,7 +300,9 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         // No FPU: the int8 policy (what Precisions::default_policy_for picks).
         quant.precision.push("*=int8".into());
     }
-    let (qg, _, ncal) = gapc_cli::quantize::quantize_graph(&g, &quant)?;
+    // Calibration data may be bound to other dims than the compile (fewer
+    // edges): statistics transfer by value name.
+    let (qg, _, ncal) = gapc_cli::quantize::quantize_model(&a.model, &a.dims, &g, &quant)?;
     eprintln!("quantized with {ncal} calibration samples");
     let precisions = compile::precisions_for_graph(&g, gapc_quant::precisions(&qg));
     let opts = gapc_plan::PlanOptions {

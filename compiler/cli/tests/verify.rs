@@ -127,3 +127,85 @@ fn verify_reports_a_corrupted_weight() {
         "{err}"
     );
 }
+
+/// The emitted C cross-compiles for rv32imafc (Debian riscv64-unknown-elf
+/// gcc + picolibc, DEVELOPERS.md) and gives, under qemu-system-riscv32, the
+/// same output bytes as the host build and the quantized reference, and the
+/// same job log.
+#[test]
+fn riscv_build_under_qemu_matches_the_host() {
+    let out = tempfile::tempdir().unwrap();
+    let model = repo().join("models/thirdparty/tf2onnx_cnn/model.onnx");
+    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+        .arg("compile")
+        .arg(&model)
+        .args(["--calib", "random:2", "--verify", "-o"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let c = out.path().join("c");
+    // The host build of the same directory is the comparison point.
+    let host = Command::new("make")
+        .args(["-s", "-f", "Makefile.host", "main_host"])
+        .current_dir(&c)
+        .output()
+        .unwrap();
+    assert!(
+        host.status.success(),
+        "{}",
+        String::from_utf8_lossy(&host.stderr)
+    );
+    let rv = Command::new("make")
+        .args(["-s", "-f", "Makefile.riscv", "main_riscv.elf"])
+        .current_dir(&c)
+        .output()
+        .unwrap();
+    assert!(
+        rv.status.success(),
+        "RISC-V build failed (needs gcc-riscv64-unknown-elf, picolibc-riscv64-unknown-elf, qemu-system-misc):\n{}",
+        String::from_utf8_lossy(&rv.stderr)
+    );
+    // f32[1, 16, 16, 1] in [-2, 2).
+    let input: Vec<u8> = (0..16 * 16)
+        .flat_map(|i: usize| (((i * 37 + 11) % 64) as f32 / 16.0 - 2.0).to_le_bytes())
+        .collect();
+    std::fs::write(c.join("in0.raw"), &input).unwrap();
+    let run_host = Command::new(c.join("main_host"))
+        .args(["weights.bin", "in0.raw", "out_host.raw"])
+        .current_dir(&c)
+        .env("GAPC_JOB_LOG", c.join("host.log"))
+        .output()
+        .unwrap();
+    assert!(
+        run_host.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run_host.stderr)
+    );
+    let run_rv = Command::new("make")
+        .args([
+            "-s",
+            "-f",
+            "Makefile.riscv",
+            "run",
+            "ARGS=weights.bin in0.raw out_rv.raw",
+        ])
+        .current_dir(&c)
+        .env("GAPC_JOB_LOG", "rv.log")
+        .output()
+        .unwrap();
+    assert!(
+        run_rv.status.success(),
+        "qemu run failed:\n{}{}",
+        String::from_utf8_lossy(&run_rv.stdout),
+        String::from_utf8_lossy(&run_rv.stderr)
+    );
+    let a = std::fs::read(c.join("out_host.raw")).unwrap();
+    let b = std::fs::read(c.join("out_rv.raw")).unwrap();
+    assert!(!a.is_empty());
+    assert_eq!(a, b, "RV32 output differs from the host build");
+    let la = std::fs::read_to_string(c.join("host.log")).unwrap();
+    let lb = std::fs::read_to_string(c.join("rv.log")).unwrap();
+    assert!(la.lines().count() > 50);
+    assert_eq!(la, lb, "RV32 job log differs from the host build");
+}

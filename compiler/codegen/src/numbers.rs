@@ -186,12 +186,16 @@ impl<'a> Numbers<'a> {
         kernel: KernelKind,
         bytes: u64,
     ) -> Result<Vec<u8>, String> {
+        let q = self.node(n)?;
+        if matches!(q, NodeQuant::Float) {
+            return self.packed_float(n, role, bytes);
+        }
         let NodeQuant::Linear {
             zp_in: _,
             bias,
             requant,
             ..
-        } = self.node(n)?
+        } = q
         else {
             return Err(format!(
                 "'{}' is not an int8 conv/linear node in the quantized graph",
@@ -245,6 +249,64 @@ impl<'a> Numbers<'a> {
                     for (k, word) in words.iter().enumerate() {
                         let at = c * PARAM_SLOT + 4 * k;
                         out[at..at + 4].copy_from_slice(&word.to_le_bytes());
+                    }
+                }
+            }
+            other => return Err(format!("no packed data for operand {other:?}")),
+        }
+        Ok(out)
+    }
+}
+
+impl Numbers<'_> {
+    /// Packed data of an fp16/bf16 conv/linear node: its 16-bit weights per
+    /// output-channel slot, and the 16-bit bias in the first two bytes of
+    /// each 12-byte parameter slot.
+    fn packed_float(&self, n: NodeId, role: OperandRole, bytes: u64) -> Result<Vec<u8>, String> {
+        let node = self.qg.graph.node(n);
+        let halves = |slot: usize| -> Result<Option<(Vec<u16>, usize)>, String> {
+            let Some(v) = node.input(slot) else {
+                return Ok(None);
+            };
+            let t = self
+                .qg
+                .graph
+                .const_data(v)
+                .ok_or_else(|| format!("input {slot} is not a constant"))?;
+            let rows = t.dims().first().copied().unwrap_or(1);
+            match t.data() {
+                Data::F16(d) => Ok(Some((d.iter().map(|h| h.to_bits()).collect(), rows))),
+                Data::BF16(d) => Ok(Some((d.iter().map(|h| h.to_bits()).collect(), rows))),
+                d => Err(format!(
+                    "input {slot} is {} in the quantized graph",
+                    d.dtype()
+                )),
+            }
+        };
+        let mut out = vec![0u8; bytes as usize];
+        match role {
+            OperandRole::Weights => {
+                let (w, cout) = halves(1)?.ok_or("no weights")?;
+                let per_in = w.len() / cout.max(1);
+                let per = bytes as usize / cout.max(1);
+                if per < 2 * per_in {
+                    return Err(format!(
+                        "{per} bytes per channel for {per_in} 16-bit weights"
+                    ));
+                }
+                for c in 0..cout {
+                    for (i, h) in w[c * per_in..(c + 1) * per_in].iter().enumerate() {
+                        out[c * per + 2 * i..c * per + 2 * i + 2].copy_from_slice(&h.to_le_bytes());
+                    }
+                }
+            }
+            OperandRole::Params => {
+                if let Some((b, _)) = halves(2)? {
+                    for (c, h) in b.iter().enumerate() {
+                        let at = c * PARAM_SLOT;
+                        if at + 2 <= out.len() {
+                            out[at..at + 2].copy_from_slice(&h.to_le_bytes());
+                        }
                     }
                 }
             }

@@ -8,6 +8,10 @@ use std::path::Path;
 /// (template name, embedded text).
 const EMBEDDED: &[(&str, &str)] = &[
     (
+        "Makefile.riscv.tera",
+        include_str!("../../../templates/c/Makefile.riscv.tera"),
+    ),
+    (
         "network.h.tera",
         include_str!("../../../templates/c/network.h.tera"),
     ),
@@ -61,6 +65,7 @@ pub const OUTPUTS: &[(&str, &str)] = &[
     ("main_host.c", "main_host.c.tera"),
     ("Makefile.host", "Makefile.host.tera"),
     ("Makefile.gapsdk", "Makefile.gapsdk.tera"),
+    ("Makefile.riscv", "Makefile.riscv.tera"),
 ];
 
 pub fn wanted(path: &str, mode: WeightsMode) -> bool {

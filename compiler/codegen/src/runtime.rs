@@ -36,4 +36,16 @@ pub const FILES: &[(&str, &str)] = &[
         "runtime/src/pmsis_host.c",
         include_str!("../../../runtime-c/src/pmsis_host.c"),
     ),
+    (
+        "runtime/riscv/rv32.mk",
+        include_str!("../../../runtime-c/riscv/rv32.mk"),
+    ),
+    (
+        "runtime/riscv/semihost_argv.c",
+        include_str!("../../../runtime-c/riscv/semihost_argv.c"),
+    ),
+    (
+        "runtime/riscv/qemu-run",
+        include_str!("../../../runtime-c/riscv/qemu-run"),
+    ),
 ];
