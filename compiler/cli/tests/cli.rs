@@ -268,7 +268,8 @@ fn compile_with_calib_plans_the_quantizers_precisions() {
         "/fnet/*=fp16",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let engines = |d: &std::path::Path| -> Vec<(String, String)> {
+    // (name, engine, placement reason, kernel) per layer of report.json.
+    let layers = |d: &std::path::Path| -> Vec<(String, String, String, String)> {
         let r: serde_json::Value =
             serde_json::from_slice(&std::fs::read(d.join("report.json")).unwrap()).unwrap();
         r["layers"]
@@ -276,23 +277,40 @@ fn compile_with_calib_plans_the_quantizers_precisions() {
             .unwrap()
             .iter()
             .map(|l| {
-                (
-                    l["name"].as_str().unwrap().to_string(),
-                    l["engine"].as_str().unwrap().to_string(),
-                )
+                let s = |k: &str| l[k].as_str().unwrap_or_default().to_string();
+                (s("name"), s("engine"), s("placement_reason"), s("kernel"))
             })
             .collect()
     };
-    // fp16 fnet convs cannot run on NE16 (int8 only): the override moves them
-    // to the cluster, which the planned Program must show.
-    let on_ne16 = |v: &[(String, String)]| {
-        v.iter()
-            .filter(|(n, e)| n.starts_with("/fnet/") && n.ends_with("/Conv") && e.contains("ne16"))
-            .count()
-    };
-    assert!(on_ne16(&engines(&int8)) > 0, "{:?}", engines(&int8));
-    assert_eq!(on_ne16(&engines(&fp16)), 0);
-    // --precision without --calib is refused rather than ignored.
+    let fnet_convs =
+        |v: &[(String, String, String, String)]| -> Vec<(String, String, String, String)> {
+            v.iter()
+                .filter(|l| l.0.starts_with("/fnet/") && l.0.ends_with("/Conv"))
+                .cloned()
+                .collect()
+        };
+    let (a, b) = (fnet_convs(&layers(&int8)), fnet_convs(&layers(&fp16)));
+    assert_eq!(a.len(), 10, "{a:?}");
+    assert_eq!(b.len(), 10, "{b:?}");
+    // The planner runs what the quantizer decided: int8 fnet convs (int8
+    // kernels), and fp16 ones under the override, which NE16 cannot take.
+    for l in &a {
+        // No conv is NE16-exact with 16-bit scales (docs/codegen.md); the
+        // reason says so instead of silently choosing the cluster.
+        assert!(
+            l.1.contains("ne16") || l.2.contains("NE16 keeps 32 bits"),
+            "{l:?}"
+        );
+        assert!(l.3.contains("Int8") || l.3.starts_with("Ne16"), "{l:?}");
+    }
+    for l in &b {
+        assert!(
+            !l.1.contains("ne16") && l.2.contains("fp16: NE16 is int8 only"),
+            "{l:?}"
+        );
+        assert!(l.3.contains("F16"), "{l:?}");
+    }
+    // Without --calib, compile calibrates on seeded random samples and says so.
     let o = gapc(&[
         "compile",
         PATCH,
@@ -300,7 +318,13 @@ fn compile_with_calib_plans_the_quantizers_precisions() {
         int8.to_str().unwrap(),
         "--precision",
         "/fnet/*=fp16",
+        "--emit",
+        "none",
     ]);
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("need --calib"), "{}", stderr(&o));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no --calib: calibrating on random:4"),
+        "{}",
+        stderr(&o)
+    );
 }
