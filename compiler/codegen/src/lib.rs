@@ -15,6 +15,7 @@ mod names;
 mod numbers;
 mod render;
 mod runtime;
+mod rust;
 mod weights;
 
 use gapc_ir::Graph;
@@ -153,4 +154,20 @@ pub fn emit_c(
         files.push((PathBuf::from(path), text.as_bytes().to_vec()));
     }
     Ok(files)
+}
+
+/// Renders `program` into the files of the `OUT/rust/` crate: a `no_std`
+/// library with the same schedule as [`emit_c`]'s network.c over the
+/// pure-Rust runtime gapc-rt (a path dependency on `rt_path`), a host
+/// runner (`examples/host.rs`) and `weights.bin`. Same inputs and the same
+/// determinism as [`emit_c`]; jobs the C emitter stubs return
+/// `Error::Unsupported` naming the job.
+pub fn emit_rust(
+    program: &Program,
+    graph: &Graph,
+    quant: Option<&QuantizedGraph>,
+    opts: &EmitOptions,
+    rt_path: &str,
+) -> Result<Vec<(PathBuf, Vec<u8>)>, CodegenError> {
+    rust::emit(program, graph, quant, opts, rt_path)
 }
