@@ -36,9 +36,62 @@ fn reference_outputs(
         .collect()
 }
 
-#[test]
-fn tf2onnx_cnn_rust_crate_equals_the_reference() {
-    let model = repo().join("models/thirdparty/tf2onnx_cnn/model.onnx");
+/// What one end-to-end check compared.
+struct Checked {
+    jobs: usize,
+    bytes: usize,
+    /// gapc-rt entry points the emitted schedule calls, sorted.
+    kernels: Vec<String>,
+    /// Jobs emitted as unsupported (the run stops at the first).
+    stubbed: Vec<usize>,
+}
+
+/// `cargo run --offline --release --example host -- ARGS` in the emitted crate.
+fn run_host(dir: &Path, args: &[PathBuf]) -> std::process::Output {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    Command::new(cargo)
+        .current_dir(dir)
+        .env("CARGO_TARGET_DIR", "/work/target-rustemit-inner")
+        .args(["run", "--offline", "--release", "--quiet"])
+        .args(["--example", "host", "--"])
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Job indices of the stub calls (`<prefix>...(<job>...`) in emitted code.
+fn stub_jobs(code: &str, prefix: &str) -> Vec<usize> {
+    code.lines()
+        .filter_map(|l| {
+            let rest = l.trim_start().strip_prefix(prefix)?;
+            let args = rest.split_once('(')?.1;
+            let n: String = args.chars().take_while(char::is_ascii_digit).collect();
+            n.parse().ok()
+        })
+        .collect()
+}
+
+/// The kernels a generated lib.rs calls (`ne16` for NE16 jobs), sorted.
+fn called_kernels(lib: &str) -> Vec<String> {
+    let mut k: Vec<String> = lib
+        .lines()
+        .filter_map(|l| {
+            let l = l.trim_start();
+            if l.starts_with("ne16.enqueue(") {
+                return Some("ne16".to_string());
+            }
+            l.split_once("(&args, out, s)").map(|(f, _)| f.to_string())
+        })
+        .collect();
+    k.sort();
+    k.dedup();
+    k
+}
+
+/// Plans and quantizes `model` as `gapc compile --calib random:2` does,
+/// emits the Rust crate, builds and runs it, and compares with the reference.
+fn check_model(model: &str) -> Checked {
+    let model = repo().join(model);
     let mut g = load::load_model(&model).unwrap().graph;
     let opts = load::canon_options(load::metadata_dims(&g), gapc_ir::Layout::Nhwc);
     gapc_passes::canonicalize(&mut g, &opts, &mut |_, _| {}).unwrap();
@@ -72,15 +125,20 @@ fn tf2onnx_cnn_rust_crate_equals_the_reference() {
         .map(|(_, b)| String::from_utf8_lossy(b).into_owned())
         .unwrap();
     assert!(lib.contains("#![no_std]"));
-    let stubs: Vec<&str> = lib
-        .lines()
-        .filter(|l| l.trim_start().starts_with("unsupported("))
-        .collect();
-    assert!(
-        stubs.is_empty(),
-        "jobs emitted as unsupported:\n{}",
-        stubs.join("\n")
+    // Jobs without a runtime kernel: exactly the C emitter's stubs.
+    let c_files = gapc_codegen::emit_c(p, &planned.graph, Some(&qg), &eo).unwrap();
+    let stubbed = stub_jobs(&lib, "unsupported");
+    let c_network = c_files
+        .iter()
+        .find(|(f, _)| f.as_os_str() == "network.c")
+        .map(|(_, b)| String::from_utf8_lossy(b).into_owned())
+        .unwrap();
+    assert_eq!(
+        stubbed,
+        stub_jobs(&c_network, "gapc_missing_"),
+        "stubbed jobs"
     );
+    assert_eq!(stubbed.len(), gapc_codegen::stubbed_jobs(&c_files));
 
     let dir = tempfile::tempdir().unwrap();
     for (f, b) in &files {
@@ -101,39 +159,35 @@ fn tf2onnx_cnn_rust_crate_equals_the_reference() {
         .map(|i| dir.path().join(format!("out{i}.bin")))
         .collect();
     args.extend(outs.iter().cloned());
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let r = Command::new(cargo)
-        .current_dir(dir.path())
-        .env("CARGO_TARGET_DIR", "/work/target-rustemit-inner")
-        .args([
-            "run",
-            "--offline",
-            "--release",
-            "--quiet",
-            "--example",
-            "host",
-            "--",
-        ])
-        .args(&args)
-        .output()
-        .unwrap();
-    assert!(
-        r.status.success(),
-        "the emitted crate failed to build or run:\n{}\n{}",
-        String::from_utf8_lossy(&r.stdout),
-        String::from_utf8_lossy(&r.stderr)
-    );
+    let r = run_host(dir.path(), &args);
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(!stderr.contains("warning"), "warnings:\n{stderr}");
-
-    // The job log is the Program's job sequence.
-    let log = std::fs::read_to_string(dir.path().join("job.log")).unwrap();
+    let log = std::fs::read_to_string(dir.path().join("job.log")).unwrap_or_default();
     let (want_jobs, _) = gapc_codegen::joblog::expected(p, p.jobs.len());
     let got_jobs: Vec<&str> = log.lines().collect();
-    assert_eq!(got_jobs.len(), want_jobs.len(), "jobs logged");
-    for (w, g) in want_jobs.iter().zip(&got_jobs) {
-        assert_eq!(w, g);
+    if let Some(first) = stubbed.first() {
+        // The run stops at the first stub, naming it; every job before it ran.
+        assert!(!r.status.success(), "ran past the stub of job {first}");
+        assert!(
+            stderr.contains(&format!("job {first}: ")) && stderr.contains("is not supported"),
+            "{stderr}"
+        );
+        assert_eq!(got_jobs.len(), first + 1, "jobs logged up to the stub");
+        assert_eq!(got_jobs[..], want_jobs[..=*first], "job log");
+        return Checked {
+            jobs: p.jobs.len(),
+            bytes: 0,
+            kernels: called_kernels(&lib),
+            stubbed,
+        };
     }
+    assert!(
+        r.status.success(),
+        "the emitted crate failed to build or run:\n{}\n{stderr}",
+        String::from_utf8_lossy(&r.stdout),
+    );
+    // The job log is the Program's job sequence.
+    assert_eq!(got_jobs, want_jobs, "job log");
 
     let expected = reference_outputs(p, &qg, &inputs);
     let mut compared = 0;
@@ -147,9 +201,53 @@ fn tf2onnx_cnn_rust_crate_equals_the_reference() {
         compared += want.len();
     }
     assert!(compared > 0);
-    eprintln!(
-        "rust crate: {} jobs, {} outputs, {compared} bytes equal to the reference",
-        p.jobs.len(),
-        p.outputs.len()
-    );
+
+    // The comparison can fail: with the last weights buffer (the final
+    // layer's parameters) corrupted, some output differs (or NE16 refuses
+    // the parameters).
+    let blob = dir.path().join("weights.bin");
+    let mut w = std::fs::read(&blob).unwrap();
+    let n = w.len();
+    for b in w.iter_mut().skip(n.saturating_sub(64)) {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&blob, w).unwrap();
+    let r = run_host(dir.path(), &args);
+    let changed = !r.status.success()
+        || p.outputs
+            .iter()
+            .zip(&expected)
+            .zip(&outs)
+            .any(|((_, want), f)| std::fs::read(f).unwrap() != tensor_bytes(want));
+    assert!(changed, "corrupted weights gave the reference's outputs");
+
+    Checked {
+        jobs: p.jobs.len(),
+        bytes: compared,
+        kernels: called_kernels(&lib),
+        stubbed,
+    }
+}
+
+#[test]
+fn thirdparty_cnns_rust_crates_equal_the_reference() {
+    for m in [
+        "models/thirdparty/tf2onnx_cnn/model.onnx",
+        "models/thirdparty/tf2onnx_mlp/model.onnx",
+        "models/thirdparty/torch_resnetish_ts/model.onnx",
+        "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx",
+    ] {
+        let c = check_model(m);
+        if m.contains("tf2onnx_cnn") {
+            assert!(
+                c.stubbed.is_empty() && c.bytes > 0,
+                "{m}: stubs {:?}",
+                c.stubbed
+            );
+        }
+        eprintln!(
+            "{m}: {} jobs, {} output bytes equal, stubbed jobs {:?}; kernels {:?}",
+            c.jobs, c.bytes, c.stubbed, c.kernels
+        );
+    }
 }
