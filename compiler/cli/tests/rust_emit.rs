@@ -90,7 +90,8 @@ fn called_kernels(lib: &str) -> Vec<String> {
 
 /// Plans and quantizes `model` as `gapc compile --calib random:2` does,
 /// emits the Rust crate, builds and runs it, and compares with the reference.
-fn check_model(model: &str) -> Checked {
+/// `cluster_only`: every layer on the cluster (`--engine '*=cluster'`).
+fn check_model(model: &str, cluster_only: bool) -> Checked {
     let model = repo().join(model);
     let mut g = load::load_model(&model).unwrap().graph;
     let opts = load::canon_options(load::metadata_dims(&g), gapc_ir::Layout::Nhwc);
@@ -107,6 +108,11 @@ fn check_model(model: &str) -> Checked {
     let target = gapc_target::Target::builtin("gap9").unwrap();
     let popts = gapc_plan::PlanOptions {
         ne16_inexact: compile::ne16_inexact(&g, &qg),
+        engine_overrides: if cluster_only {
+            vec![("*".to_string(), gapc_plan::EngineChoice::Cluster)]
+        } else {
+            Vec::new()
+        },
         ..Default::default()
     };
     let planned = gapc_plan::plan_full(&g, &precs, &target, &popts).unwrap();
@@ -141,6 +147,14 @@ fn check_model(model: &str) -> Checked {
     assert_eq!(stubbed.len(), gapc_codegen::stubbed_jobs(&c_files));
 
     let dir = tempfile::tempdir().unwrap();
+    if let Ok(keep) = std::env::var("GAPC_RUST_EMIT_KEEP") {
+        // Debugging aid: a copy of the emitted crate and C.
+        for (f, b) in files.iter().chain(&c_files) {
+            let path = Path::new(&keep).join(f);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, b).unwrap();
+        }
+    }
     for (f, b) in &files {
         let path = dir.path().join(f);
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -237,7 +251,7 @@ fn thirdparty_cnns_rust_crates_equal_the_reference() {
         "models/thirdparty/torch_resnetish_ts/model.onnx",
         "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx",
     ] {
-        let c = check_model(m);
+        let c = check_model(m, false);
         if m.contains("tf2onnx_cnn") {
             assert!(
                 c.stubbed.is_empty() && c.bytes > 0,
@@ -250,4 +264,18 @@ fn thirdparty_cnns_rust_crates_equal_the_reference() {
             c.jobs, c.bytes, c.stubbed, c.kernels
         );
     }
+}
+
+/// 12k jobs, three outputs, InstanceNorm (the crate's own kernel over
+/// gapc-rt's row numerics), fp16 elementwise, int8 convs, all on the
+/// cluster (the default plan puts an edge tile on NE16 with a bottom pad of
+/// 3, which NE16 refuses, in the C build too).
+#[test]
+fn tinydevo_patchifier_rust_crate_equals_the_reference() {
+    let c = check_model("models/onnx/tinydevo_240x180_patchifier.onnx", true);
+    assert!(c.stubbed.is_empty(), "stubs {:?}", c.stubbed);
+    eprintln!(
+        "tinydevo: {} jobs, {} output bytes equal; kernels {:?}",
+        c.jobs, c.bytes, c.kernels
+    );
 }
