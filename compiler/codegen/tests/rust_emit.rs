@@ -1,0 +1,160 @@
+//! The Rust emitter's output without building it (the build-and-run check
+//! against the quantized reference is compiler/cli/tests/rust_emit.rs):
+//! file set, one logged statement per job in order, stubs equal to the C
+//! emitter's, determinism, escaping of the runtime path, template override.
+
+use gapc_codegen::{emit_c, emit_rust, CodegenError, EmitOptions, UnknownWeights, WeightsMode};
+use gapc_ir::Graph;
+use gapc_program::Program;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn plan_model(rel: &str, dims: &[(&str, usize)]) -> (Graph, Program) {
+    let bytes = std::fs::read(repo().join(rel)).unwrap();
+    let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
+        .unwrap()
+        .graph;
+    let dims: BTreeMap<String, usize> = dims.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    gapc_passes::canonicalize(
+        &mut g,
+        &gapc_passes::CanonOptions {
+            dims,
+            layout: gapc_ir::Layout::Nhwc,
+            verify: true,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let target = gapc_target::Target::builtin("gap9").unwrap();
+    let prec = gapc_program::Precisions::default_policy_for(&g, &target);
+    let p = gapc_plan::plan(&g, &prec, &target, &gapc_plan::PlanOptions::default()).unwrap();
+    (g, p)
+}
+
+fn schedule_only(net: &str) -> EmitOptions {
+    EmitOptions {
+        unknown_weights: UnknownWeights::Zero,
+        ..EmitOptions::new(net, WeightsMode::Binary)
+    }
+}
+
+fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
+    let (_, b) = files
+        .iter()
+        .find(|(p, _)| p == Path::new(name))
+        .unwrap_or_else(|| panic!("{name} not emitted"));
+    std::str::from_utf8(b).unwrap()
+}
+
+const CNN: &str = "models/thirdparty/tf2onnx_cnn/model.onnx";
+
+#[test]
+fn one_logged_statement_per_job_and_the_c_stubs() {
+    let (g, p) = plan_model(CNN, &[("unk__617", 1)]);
+    let files = emit_rust(&p, &g, None, &schedule_only("cnn"), "/rt").unwrap();
+    let names: Vec<&Path> = files.iter().map(|(f, _)| f.as_path()).collect();
+    assert_eq!(
+        names,
+        [
+            "Cargo.toml",
+            "src/lib.rs",
+            "examples/host.rs",
+            "weights.bin"
+        ]
+        .map(Path::new)
+    );
+    let lib = file(&files, "src/lib.rs");
+    assert!(lib.contains("#![no_std]") && lib.contains("#![forbid(unsafe_code)]"));
+    let logged: Vec<String> = lib
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("log("))
+        .map(|l| l.trim_end_matches(");").replace(", ", " "))
+        .collect();
+    let (want, _) = gapc_codegen::joblog::expected(&p, p.jobs.len());
+    let want: Vec<String> = want
+        .iter()
+        .map(|l| {
+            let (n, kind) = l.trim_start_matches("job ").split_once(' ').unwrap();
+            format!("{n} \"{kind}\"")
+        })
+        .collect();
+    assert_eq!(logged, want);
+    // Schedule-only: the Convert before the softmax needs the quantizer's
+    // scale, so it is a stub in both emitters.
+    let stubs = |code: &str, prefix: &str| -> Vec<String> {
+        code.lines()
+            .filter_map(|l| l.trim().strip_prefix(prefix))
+            .filter_map(|l| l.split_once('(').map(|x| x.1))
+            .map(|l| l.chars().take_while(char::is_ascii_digit).collect())
+            .collect()
+    };
+    let c = emit_c(&p, &g, None, &schedule_only("cnn")).unwrap();
+    let rust_stubs = stubs(lib, "unsupported");
+    assert!(!rust_stubs.is_empty());
+    assert_eq!(rust_stubs, stubs(file(&c, "network.c"), "gapc_missing_"));
+    assert!(lib.contains("\"Convert\""), "the stub names its kernel");
+    assert!(lib.contains(&format!(
+        "pub const WEIGHTS_BYTES: usize = {};",
+        file_bytes(&files, "weights.bin")
+    )));
+}
+
+fn file_bytes(files: &[(PathBuf, Vec<u8>)], name: &str) -> usize {
+    files
+        .iter()
+        .find(|(p, _)| p == Path::new(name))
+        .map(|(_, b)| b.len())
+        .unwrap()
+}
+
+#[test]
+fn emit_is_deterministic_and_escapes_the_runtime_path() {
+    let (g, p) = plan_model(CNN, &[("unk__617", 1)]);
+    let rt = r#"/a "b"\c"#;
+    let a = emit_rust(&p, &g, None, &schedule_only("cnn"), rt).unwrap();
+    let (g2, p2) = plan_model(CNN, &[("unk__617", 1)]);
+    let b = emit_rust(&p2, &g2, None, &schedule_only("cnn"), rt).unwrap();
+    assert!(a == b, "two emissions differ");
+    let toml = file(&a, "Cargo.toml");
+    assert!(
+        toml.contains(r#"gapc-rt = { path = "/a \"b\"\\c" }"#),
+        "{toml}"
+    );
+    assert!(toml.contains("name = \"cnn\""));
+    // Binary weights: the blob is not compiled in by default.
+    assert!(toml.contains("default = []"), "{toml}");
+    let carrays = EmitOptions {
+        unknown_weights: UnknownWeights::Zero,
+        ..EmitOptions::new("cnn", WeightsMode::CArrays)
+    };
+    let c = emit_rust(&p, &g, None, &carrays, rt).unwrap();
+    assert!(file(&c, "Cargo.toml").contains("default = [\"weights\"]"));
+}
+
+#[test]
+fn bad_net_names_and_template_overrides() {
+    let (g, p) = plan_model("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]);
+    let bad = emit_rust(&p, &g, None, &schedule_only("1net"), "/rt").unwrap_err();
+    assert!(matches!(bad, CodegenError::BadNetName(_)));
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("rust")).unwrap();
+    std::fs::write(
+        dir.path().join("rust/host.rs.tera"),
+        "// custom host for {{ net }}\n",
+    )
+    .unwrap();
+    let opts = EmitOptions {
+        template_dir: Some(dir.path().to_path_buf()),
+        ..schedule_only("conv")
+    };
+    let files = emit_rust(&p, &g, None, &opts, "/rt").unwrap();
+    assert_eq!(
+        file(&files, "examples/host.rs"),
+        "// custom host for conv\n"
+    );
+    assert!(file(&files, "src/lib.rs").contains("pub fn run("));
+}
