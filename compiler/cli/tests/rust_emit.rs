@@ -46,12 +46,17 @@ struct Checked {
     stubbed: Vec<usize>,
 }
 
-/// `cargo run --offline --release --example host -- ARGS` in the emitted crate.
+/// `cargo run --offline --release --example host -- ARGS` in the emitted
+/// crate, with its own target directory (`GAPC_RUST_EMIT_TARGET`, default
+/// /work/target-rustemit-inner) shared by every emitted crate, so gapc-rt
+/// builds once.
 fn run_host(dir: &Path, args: &[PathBuf]) -> std::process::Output {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let target = std::env::var("GAPC_RUST_EMIT_TARGET")
+        .unwrap_or_else(|_| "/work/target-rustemit-inner".into());
     Command::new(cargo)
         .current_dir(dir)
-        .env("CARGO_TARGET_DIR", "/work/target-rustemit-inner")
+        .env("CARGO_TARGET_DIR", target)
         .args(["run", "--offline", "--release", "--quiet"])
         .args(["--example", "host", "--"])
         .args(args)
