@@ -44,6 +44,8 @@ struct Checked {
     kernels: Vec<String>,
     /// Jobs emitted as unsupported (the run stops at the first).
     stubbed: Vec<usize>,
+    /// Kernel calls looping over the images of a batched tile.
+    batched: usize,
 }
 
 /// `cargo run --offline --release --example host -- ARGS` in the emitted
@@ -153,9 +155,16 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
 
     let dir = tempfile::tempdir().unwrap();
     if let Ok(keep) = std::env::var("GAPC_RUST_EMIT_KEEP") {
-        // Debugging aid: a copy of the emitted crate and C.
+        // Debugging aid: a copy of the emitted crate and C, per model.
+        let stem = model.with_extension("");
+        let name = stem.iter().rev().take(2).collect::<Vec<_>>();
+        let sub = format!(
+            "{}-{}",
+            name[1].to_string_lossy(),
+            name[0].to_string_lossy()
+        );
         for (f, b) in files.iter().chain(&c_files) {
-            let path = Path::new(&keep).join(f);
+            let path = Path::new(&keep).join(&sub).join(f);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             std::fs::write(&path, b).unwrap();
         }
@@ -198,6 +207,7 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
             bytes: 0,
             kernels: called_kernels(&lib),
             stubbed,
+            batched: 0,
         };
     }
     assert!(
@@ -245,6 +255,7 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
         bytes: compared,
         kernels: called_kernels(&lib),
         stubbed,
+        batched: lib.matches("for b in 0..").count(),
     }
 }
 
@@ -269,6 +280,20 @@ fn thirdparty_cnns_rust_crates_equal_the_reference() {
             c.jobs, c.bytes, c.stubbed, c.kernels
         );
     }
+}
+
+/// The unfolded ResNet-ish on the cluster only: no NE16 stubs, batched
+/// calls (one call per image of a tile) and count-excluding average pools.
+#[test]
+fn batched_cluster_calls_equal_the_reference() {
+    let m = "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx";
+    let c = check_model(m, true);
+    assert!(c.stubbed.is_empty(), "stubs {:?}", c.stubbed);
+    assert!(c.batched > 0, "no batched call");
+    eprintln!(
+        "{m} (cluster): {} jobs, {} batched calls, {} output bytes equal; kernels {:?}",
+        c.jobs, c.batched, c.bytes, c.kernels
+    );
 }
 
 /// 12k jobs, three outputs, InstanceNorm (the crate's own kernel over
