@@ -452,7 +452,17 @@ fn map(
             } else {
                 "GAPC_NE16_OUT_S8"
             };
-            let pad = k.geometry.pad;
+            let mut pad = k.geometry.pad;
+            // Bottom/right padding is what the output rows need beyond the
+            // tile's input (the planner's geometry may count a full tile).
+            let kk = if k.kernel == KernelKind::Ne16Conv1x1 {
+                1
+            } else {
+                3
+            };
+            let st = a.strides[0] as u64;
+            pad[2] = ((oh.max(1) - 1) * st + kk).saturating_sub(ih + pad[0]);
+            pad[3] = ((ow.max(1) - 1) * st + kk).saturating_sub(iw + pad[1]);
             let (zp_in, _, _, _) = linear_numbers(numbers, k)?;
             let w_stride = w.shape.get(1).copied().unwrap_or(0);
             c.call = "ne16";

@@ -10,7 +10,9 @@
 //! (weights per output channel, 12-byte parameter slots) built from it.
 
 use gapc_ir::{DType, Data, EntityRef, Graph, NodeId, Op, ValueId};
-use gapc_numerics::int8::{ne16_fold, ne16_signed_input_bias, Requant};
+use gapc_numerics::int8::{
+    int8_acc_range, ne16_exact_range, ne16_fold, ne16_signed_input_bias, Requant,
+};
 use gapc_program::{KernelKind, OperandRole};
 use gapc_quant::{NodeQuant, QuantizedGraph, Storage};
 
@@ -359,39 +361,19 @@ pub fn ne16_exact(qg: &QuantizedGraph, n: NodeId) -> Result<(), String> {
     }
     let per = w.len() / cout;
     for c in 0..cout {
-        let (mut lo, mut hi) = (0i64, 0i64);
-        for &x in &w[c * per..(c + 1) * per] {
-            let x = i64::from(x);
-            lo += (-128 * x).min(127 * x);
-            hi += (-128 * x).max(127 * x);
-        }
+        let (lo, hi) = int8_acc_range(&w[c * per..(c + 1) * per]);
         let r = &requant[c];
-        let s = u32::from(r.mult.shift);
-        let round = if s == 0 { 0 } else { 1i64 << (s - 1) };
-        let v = |acc: i64| {
-            (acc + i64::from(bias[c])) * i64::from(r.mult.scale)
-                + round
-                + (i64::from(r.zero_point) << s)
-        };
-        let range = i64::from(i32::MIN)..=i64::from(i32::MAX);
-        if !range.contains(&v(lo)) || !range.contains(&v(hi)) {
+        if !ne16_exact_range(lo, hi, bias[c], r) {
+            let worst = (lo.abs().max(hi.abs()) + i64::from(bias[c]).abs()).max(1);
+            let bits = ((i64::from(i32::MAX) / worst) as f64)
+                .log2()
+                .floor()
+                .max(0.0);
             return Err(format!(
-                "NE16 keeps 32 bits of acc·scale: channel {c} reaches {:.1e} with scale {} \
-                 (a {}-bit scale would be needed)",
-                v(lo).abs().max(v(hi).abs()) as f64,
-                r.mult.scale,
-                (((i64::from(i32::MAX))
-                    / (lo.abs().max(hi.abs()) + i64::from(bias[c]).abs()).max(1))
-                    as f64)
-                    .log2()
-                    .floor()
-                    .max(0.0)
-            ));
-        }
-        if !matches!((r.qmin, r.qmax), (-128, 127) | (0, 255)) {
-            return Err(format!(
-                "clip [{}, {}] is not NE16's int8/uint8",
-                r.qmin, r.qmax
+                "NE16 keeps 32 bits of acc·scale: channel {c} could reach {:.1e} with scale {} \
+                 (a {bits}-bit scale would be needed)",
+                (worst as f64) * f64::from(r.mult.scale),
+                r.mult.scale
             ));
         }
     }

@@ -381,6 +381,71 @@ pub fn ne16_fits_without_wrap(acc_min: i32, acc_max: i32, p: &Ne16Norm) -> bool 
     fits(acc_min) && fits(acc_max)
 }
 
+/// Range of `acc = Σ q·w` over every int8 input `q ∈ [−128, 127]` for the
+/// weights `w` of one output channel.
+pub fn int8_acc_range(w: &[i8]) -> (i64, i64) {
+    w.iter().fold((0i64, 0i64), |(lo, hi), &x| {
+        let x = i64::from(x);
+        (lo + (-128 * x).min(127 * x), hi + (-128 * x).max(127 * x))
+    })
+}
+
+/// True when NE16's 32-bit normquant computes `requantize(acc + bias, p)`
+/// exactly for every `acc ∈ [acc_lo, acc_hi]`: the true
+/// `(acc + bias)·scale + 2^(shift−1) + zp·2^shift` fits int32 at both ends
+/// (it is linear in acc), and the clip is NE16's int8 or uint8.
+pub fn ne16_exact_range(acc_lo: i64, acc_hi: i64, bias: i32, p: &Requant) -> bool {
+    let s = u32::from(p.mult.shift);
+    let round = if s == 0 { 0 } else { 1i64 << (s - 1) };
+    let v = |acc: i64| {
+        (acc + i64::from(bias)) * i64::from(p.mult.scale) + round + (i64::from(p.zero_point) << s)
+    };
+    let r = i64::from(i32::MIN)..=i64::from(i32::MAX);
+    r.contains(&v(acc_lo))
+        && r.contains(&v(acc_hi))
+        && matches!((p.qmin, p.qmax), (-128, 127) | (0, 255))
+}
+
+/// The widest multiplier, at most `m`'s width, with which NE16 is exact on
+/// `[acc_lo, acc_hi]` ([`ne16_exact_range`]): `m` with low bits of the scale
+/// rounded away (`scale' = round(scale / 2^k)`, `shift' = shift − k`), which
+/// keeps the real multiplier within `2^(k−1)/scale` relative. `None` when
+/// no width works.
+pub fn ne16_exact_multiplier(
+    m: Multiplier,
+    acc_lo: i64,
+    acc_hi: i64,
+    bias: i32,
+    zero_point: i32,
+    qmin: i32,
+    qmax: i32,
+) -> Option<Multiplier> {
+    for k in 0..=u32::from(m.shift) {
+        let scale = if k == 0 {
+            m.scale
+        } else {
+            ((u64::from(m.scale) + (1u64 << (k - 1))) >> k) as u32
+        };
+        if scale == 0 {
+            return None;
+        }
+        let c = Multiplier {
+            scale,
+            shift: m.shift - k as u8,
+        };
+        let r = Requant {
+            mult: c,
+            zero_point,
+            qmin,
+            qmax,
+        };
+        if ne16_exact_range(acc_lo, acc_hi, bias, &r) {
+            return Some(c);
+        }
+    }
+    None
+}
+
 /// NE16 reads unsigned activations: feeding `x + 128` for int8 `x` adds
 /// `128·Σw` to the accumulator, which this bias correction removes
 /// (`bias − 128·Σw`, wrapping like the accumulator).
@@ -562,6 +627,54 @@ mod tests {
             dot_u8_i8(&xu, &w).wrapping_add(ne16_signed_input_bias(bias, wsum)),
             dot_i8(&x, &w) + bias
         );
+    }
+
+    /// NE16 with the narrowed multiplier computes the contract's
+    /// requantization for every accumulator of the channel's range: the
+    /// hardware sum `(acc·scale mod 2^32) + bias_ne16` with the folded bias
+    /// taken modulo 2^32, shifted and clipped, equals `requantize`.
+    #[test]
+    fn narrowed_multiplier_makes_ne16_exact_over_the_range() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let mut narrowed = 0;
+        for _ in 0..300 {
+            let taps = 9 + (next() % 600) as usize;
+            let w: Vec<i8> = (0..taps).map(|_| (next() % 255) as i8).collect();
+            let bias = (next() % 200_001) as i32 - 100_000;
+            let m =
+                choose_multiplier(1e-4 + (next() % 1000) as f64 * 1e-5, ScaleBits::B16).unwrap();
+            let (lo, hi) = int8_acc_range(&w);
+            let Some(c) = ne16_exact_multiplier(m, lo, hi, bias, -128, -128, 127) else {
+                continue;
+            };
+            narrowed += usize::from(c != m);
+            let r = Requant::new_i8(c, -128, false).unwrap();
+            assert!(ne16_exact_range(lo, hi, bias, &r));
+            let norm = ne16_fold(0, &r, ScaleBits::B16).unwrap();
+            let b = norm
+                .bias
+                .unwrap()
+                .wrapping_add(bias.wrapping_mul(r.mult.scale as i32));
+            let hw = Ne16Norm {
+                bias: Some(b),
+                ..norm
+            };
+            for acc in [lo, hi, (lo + hi) / 2, lo / 3, hi / 5, 0] {
+                let acc = acc as i32;
+                assert_eq!(
+                    ne16_normquant(acc, &hw),
+                    requantize(acc.wrapping_add(bias), &r),
+                    "acc {acc} bias {bias} mult {c:?}"
+                );
+            }
+        }
+        assert!(narrowed > 50, "only {narrowed} cases needed narrowing");
     }
 
     proptest! {

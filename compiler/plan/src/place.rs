@@ -174,6 +174,11 @@ pub fn place(
         let out = out_dims(g, n);
         match &node.op {
             Op::Conv(c) => {
+                if out.first().copied().unwrap_or(1) > 1 {
+                    // One NE16 job computes one image; the emitted code
+                    // does not loop jobs over a batch.
+                    return Err(format!("batch {}: NE16 jobs take one image", out[0]));
+                }
                 let cin = *in_dims(g, n, 0).last().unwrap_or(&0);
                 let cout = *out.last().unwrap_or(&0);
                 let mode = ne16_conv_mode(c, cin, cout)?;

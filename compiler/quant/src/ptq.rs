@@ -22,7 +22,10 @@ use gapc_ir::{
 };
 use gapc_numerics::elementwise::{avgpool_multiplier, choose_add_params, AddParams};
 use gapc_numerics::float::{bf16_from_f32, f16_from_f32};
-use gapc_numerics::int8::{choose_multiplier, ne16_fold, Multiplier, Ne16Norm, Requant, ScaleBits};
+use gapc_numerics::int8::{
+    choose_multiplier, int8_acc_range, ne16_exact_multiplier, ne16_exact_range, ne16_fold,
+    Multiplier, Ne16Norm, Requant, ScaleBits,
+};
 use std::collections::BTreeMap;
 
 /// Requantization scale width of every int8 node (NE16 NORM_BITS = 16).
@@ -183,6 +186,8 @@ struct Builder<'a> {
     converted: BTreeMap<(ValueId, String), ValueId>,
     conversions: usize,
     notices: Vec<String>,
+    /// (node, scale bits) of layers whose requantizers were narrowed for NE16.
+    narrowed: Vec<(String, u32)>,
 }
 
 impl Builder<'_> {
@@ -645,6 +650,14 @@ impl Builder<'_> {
         let mut bias = Vec::with_capacity(cout);
         let mut requant = Vec::with_capacity(cout);
         let mut ne16 = Some(Vec::with_capacity(cout));
+        // Shapes NE16 runs (3×3 / 1×1 convs, linear): their requantizers are
+        // kept NE16-exact; `narrowed` is the narrowest scale width needed.
+        let ne16_shape = match &node.op {
+            Op::Conv(cv) => (cv.kernel == [3, 3] || cv.kernel == [1, 1]) && cv.dilations == [1, 1],
+            Op::FullyConnected { .. } => true,
+            _ => false,
+        };
+        let mut narrowed = 16u32;
         for c in 0..cout {
             let row = &wdata[c * per..(c + 1) * per];
             let amax = row.iter().fold(0.0f32, |m, &v| m.max(v.abs()));
@@ -666,8 +679,24 @@ impl Builder<'_> {
                     ),
                 ));
             }
-            let m = choose_multiplier(acc_scale / sy as f64, SCALE_BITS)
+            let mut m = choose_multiplier(acc_scale / sy as f64, SCALE_BITS)
                 .map_err(|e| node_err(&self.g, n, format!("channel {c}: {e}")))?;
+            let r =
+                Requant::new_i8(m, zy, relu).map_err(|e| node_err(&self.g, n, e.to_string()))?;
+            // NE16 keeps 32 bits of acc·scale: where the 16-bit scale could
+            // wrap for some int8 input, round low scale bits away until it
+            // cannot, so NE16 and the cluster compute the same integers.
+            if ne16_shape {
+                let (lo, hi) = int8_acc_range(&q);
+                if !ne16_exact_range(lo, hi, b as i32, &r) {
+                    if let Some(m2) =
+                        ne16_exact_multiplier(m, lo, hi, b as i32, r.zero_point, r.qmin, r.qmax)
+                    {
+                        narrowed = narrowed.min(32 - m2.scale.leading_zeros());
+                        m = m2;
+                    }
+                }
+            }
             let r =
                 Requant::new_i8(m, zy, relu).map_err(|e| node_err(&self.g, n, e.to_string()))?;
             bias.push(b as i32);
@@ -680,6 +709,9 @@ impl Builder<'_> {
             requant.push(r);
             scales.push(sw);
             qw.extend(q);
+        }
+        if narrowed < 16 {
+            self.narrowed.push((node.name.clone(), narrowed));
         }
         let wt =
             Tensor::new(wdims, Data::I8(qw)).map_err(|e| node_err(&self.g, n, e.to_string()))?;
@@ -755,6 +787,7 @@ pub fn quantize(
         converted: BTreeMap::new(),
         conversions: 0,
         notices: assignment.notices.clone(),
+        narrowed: Vec::new(),
     };
     for (v, val) in g.values.iter() {
         b.values[v] = if val.ty.dtype.is_float() {
@@ -786,6 +819,17 @@ pub fn quantize(
         } else {
             b.node_float(n, p)?;
         }
+    }
+    if let (Some(lo), Some(hi)) = (
+        b.narrowed.iter().map(|x| x.1).min(),
+        b.narrowed.iter().map(|x| x.1).max(),
+    ) {
+        b.notices.push(format!(
+            "{} conv/linear layers use {lo}..{hi}-bit requantization scales (not 16) so that \
+             NE16's 32-bit normquant computes them exactly for every int8 input (first: {})",
+            b.narrowed.len(),
+            b.narrowed[0].0
+        ));
     }
     Ok(QuantizedGraph {
         original_values: g.values.len(),

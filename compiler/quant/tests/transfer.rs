@@ -129,14 +129,14 @@ fn update_graph_calibrated_at_424_edges_quantizes_at_4848() {
     let old = gapc_quant::quantize(&g1616, &cal, &a, &opts).unwrap();
     let r_old = evaluate(&g1616, &old, &test, &mut |_, _| {}).unwrap();
     assert_eq!(r.to_markdown(), r_old.to_markdown());
-    // Measured with the default policy (docs/quantization.md): net_out 31.16,
-    // delta 27.17, weight 46.87 dB.
+    // Measured with the default policy (docs/quantization.md): net_out 31.22,
+    // delta 27.30, weight 47.03 dB (with NE16-exact requantizer widths).
     let got: BTreeMap<&str, f64> = r
         .outputs
         .iter()
         .map(|o| (o.name.as_str(), o.sqnr_db.unwrap_or(f64::INFINITY)))
         .collect();
-    for (name, want) in [("net_out", 31.16), ("delta", 27.17), ("weight", 46.87)] {
+    for (name, want) in [("net_out", 31.22), ("delta", 27.30), ("weight", 47.03)] {
         assert!((got[name] - want).abs() < 0.006, "{name}: {got:?}");
     }
 }
