@@ -225,6 +225,30 @@ typedef struct {
 } gapc_scatter_f16_args_t;
 void gapc_scatter_f16(void *args);
 
+/* ScatterElements along the row axis with one index per element:
+ * for i = 0..n_src-1 (in order), for each column j:
+ *   y[idx[i][j]][j] (op)= src[i][j]
+ * (negative indices count from the end). ADD rounds to f16 after every
+ * update, MAX keeps y unless f32(src) > f32(y), NONE overwrites, MUL
+ * multiplies (rounded). Each core owns a range of columns; columns are
+ * independent, so results do not depend on the core count. Out-of-range
+ * indices are skipped and set *bad_index. */
+typedef enum {
+    GAPC_SCATTER_EL_ADD = 0,
+    GAPC_SCATTER_EL_MAX = 1,
+    GAPC_SCATTER_EL_NONE = 2,
+    GAPC_SCATTER_EL_MUL = 3
+} gapc_scatter_el_kind_t;
+typedef struct {
+    const gapc_f16_t *src; /* [n_src][row_len] */
+    const int32_t *idx;    /* [n_src][row_len] */
+    gapc_f16_t *y;         /* [n_rows][row_len], read-modify-write */
+    uint32_t n_src, n_rows, row_len;
+    gapc_scatter_el_kind_t kind;
+    int *bad_index;
+} gapc_scatter_elements_f16_args_t;
+void gapc_scatter_elements_f16(void *args);
+
 typedef enum {
     GAPC_EW_ADD = 0, GAPC_EW_SUB, GAPC_EW_MUL, GAPC_EW_DIV, /* binary */
     GAPC_EW_EXP, GAPC_EW_SIGMOID, GAPC_EW_TANH, GAPC_EW_RSQRT, GAPC_EW_RECIP, /* unary */

@@ -109,6 +109,40 @@ void gapc_scatter_f16(void *args)
     }
 }
 
+void gapc_scatter_elements_f16(void *args)
+{
+    const gapc_scatter_elements_f16_args_t *a = (const gapc_scatter_elements_f16_args_t *)args;
+    uint32_t c0, c1;
+    gapc_core_split(a->row_len, &c0, &c1);
+    for (uint32_t i = 0; i < a->n_src; i++) {
+        for (uint32_t j = c0; j < c1; j++) {
+            size_t at = (size_t)i * a->row_len + j;
+            int64_t d = a->idx[at];
+            if (d < 0) {
+                d += a->n_rows;
+            }
+            if (d < 0 || d >= a->n_rows) {
+                if (a->bad_index) {
+                    *a->bad_index = 1;
+                }
+                continue;
+            }
+            gapc_f16_t *y = a->y + (size_t)d * a->row_len + j;
+            gapc_f16_t s = a->src[at];
+            switch (a->kind) {
+            case GAPC_SCATTER_EL_ADD: *y = gapc_add_f16(*y, s); break;
+            case GAPC_SCATTER_EL_MUL: *y = gapc_mul_f16(*y, s); break;
+            case GAPC_SCATTER_EL_NONE: *y = s; break;
+            case GAPC_SCATTER_EL_MAX:
+                if (gapc_f16_to_f32(s) > gapc_f16_to_f32(*y)) {
+                    *y = s;
+                }
+                break;
+            }
+        }
+    }
+}
+
 static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
 {
     switch (op) {

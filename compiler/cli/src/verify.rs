@@ -102,6 +102,18 @@ pub fn verify(
             .iter()
             .find(|(n, _)| *n == io.name)
             .with_context(|| format!("no verification input for '{}'", io.name))?;
+        // Index inputs: the program stores 64-bit indices as int32.
+        if let (Data::I64(x), gapc_ir::DType::I32) = (t.data(), io.dtype) {
+            let mut b = Vec::with_capacity(x.len() * 4);
+            for &v in x {
+                let n = i32::try_from(v).with_context(|| {
+                    format!("input '{}': index {v} does not fit int32", io.name)
+                })?;
+                b.extend(n.to_le_bytes());
+            }
+            raw_inputs.push(b);
+            continue;
+        }
         if t.dtype() != io.dtype {
             bail!(
                 "input '{}' is {} but the program reads {}",

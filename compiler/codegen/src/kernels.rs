@@ -195,6 +195,9 @@ pub struct KernelCall {
     /// Images of a batched tile: the call runs once per image (`bptr`
     /// fields advance), 1 for unbatched calls.
     pub batch: u64,
+    /// `call == "copies"`: several `gapc_cg_copy_nd` calls in order (one per
+    /// input of a concat), each with its own fields.
+    pub copies: Vec<Vec<Field>>,
 }
 
 /// A byte region of L1/L2.
@@ -390,6 +393,7 @@ pub fn plan_call(p: &Program, g: &Graph, numbers: Option<&Numbers>, k: &Kernel) 
         ne16_shift: None,
         tables: Vec::new(),
         batch: 1,
+        copies: Vec::new(),
     };
     if k.engine == gapc_program::Engine::Alias {
         call.call = "alias";
@@ -874,7 +878,160 @@ fn map(
                 c.fields.push(int("b_len", if nb == n { 0 } else { nb }));
             }
         }
+        KernelKind::ClusterDataMove if matches!(op, Some(Op::Concat { .. })) => {
+            concat(p, g, k, op, c)?
+        }
+        KernelKind::ClusterDataMove if matches!(op, Some(Op::Gather { .. })) => {
+            gather(p, g, k, op, c)?
+        }
         KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
+        KernelKind::ClusterFcF16 => {
+            let (x, w, par, y) = weighted()?;
+            if !matches!(
+                op,
+                Some(Op::FullyConnected {
+                    activation: gapc_ir::Activation::None
+                })
+            ) {
+                return Err(format!(
+                    "{op_name}: only FullyConnected without activation has an fp16 kernel"
+                ));
+            }
+            let (m, kk) = rows_cols(&x).ok_or("input is not contiguous")?;
+            let (my, n) = rows_cols(&y).ok_or("output is not contiguous")?;
+            if my != m || x.dtype != DType::F16 || y.dtype != DType::F16 {
+                return Err("fp16 FC operands are not matching f16 rows".into());
+            }
+            if w.shape.get(1).copied() != Some(2 * kk) {
+                return Err("fp16 FC weights are not dense [n][k] f16".into());
+            }
+            c.call = "fork";
+            c.args_type = "gapc_fc_f16_args_t";
+            c.entry = "gapc_fc_f16_kernel";
+            c.channels = n;
+            c.fields = vec![
+                ptr("x", "const gapc_f16_t", x.level, x.offset),
+                ptr("w", "const gapc_f16_t", w.level, w.offset),
+                helper("bias", "gapc_cg_bias_f16", par.level, par.offset, n, ""),
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("m", m),
+                int("k", kk),
+                int("n", n),
+            ];
+        }
+        KernelKind::ClusterLayerNormF16 => {
+            let Some(Op::LayerNorm { axis, epsilon }) = op else {
+                return Err(format!("{op_name} on the fp16 LayerNorm kernel"));
+            };
+            let (x, gm, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Input(1))?,
+                need(OperandRole::Output(0))?,
+            );
+            let bt = operand(p, k, OperandRole::Input(2));
+            let (rows, n) = rows_cols(&x).ok_or("input is not contiguous")?;
+            let full = g
+                .value(g.node(k.node).input(0).ok_or("no input")?)
+                .ty
+                .shape
+                .static_dims()
+                .ok_or("dynamic shape")?;
+            let rank = full.len() as i64;
+            let ax = if *axis < 0 { axis + rank } else { *axis };
+            let row: usize = full
+                .get(ax.max(0) as usize..)
+                .map_or(0, |d| d.iter().product());
+            if row as u64 != n || rows_cols(&y) != Some((rows, n)) {
+                return Err(format!(
+                    "LayerNorm rows of {row} over a tile of rows of {n}"
+                ));
+            }
+            if gm.shape.iter().product::<u64>() != n
+                || [x.dtype, gm.dtype, y.dtype] != [DType::F16; 3]
+            {
+                return Err("LayerNorm operands are not f16 rows".into());
+            }
+            let Some(bt) = bt else {
+                return Err("LayerNorm without a bias input".into());
+            };
+            c.call = "fork";
+            c.args_type = "gapc_layernorm_f16_args_t";
+            c.entry = "gapc_layernorm_f16_kernel";
+            c.fields = vec![
+                ptr("x", "const gapc_f16_t", x.level, x.offset),
+                ptr("gamma", "const gapc_f16_t", gm.level, gm.offset),
+                ptr("beta", "const gapc_f16_t", bt.level, bt.offset),
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("rows", rows),
+                int("n", n),
+                f32_bits("eps", *epsilon),
+            ];
+        }
+        KernelKind::ClusterGatherF16 => gather(p, g, k, op, c)?,
+        KernelKind::ClusterScatterF16 => {
+            let Some(Op::ScatterElements { axis, reduction }) = op else {
+                return Err(format!("{op_name} on the scatter kernel"));
+            };
+            let (d, ix, u, y) = (
+                need(OperandRole::Input(0))?,
+                need(OperandRole::Input(1))?,
+                need(OperandRole::Input(2))?,
+                need(OperandRole::Output(0))?,
+            );
+            if (d.level, d.offset) != (y.level, y.offset) {
+                return Err("scatter data and output are not the same (in-place) tile".into());
+            }
+            let full = g
+                .value(g.node(k.node).input(0).ok_or("no data")?)
+                .ty
+                .shape
+                .static_dims()
+                .ok_or("dynamic shape")?;
+            let rank = full.len() as i64;
+            let ax = (if *axis < 0 { axis + rank } else { *axis }) as usize;
+            let lead: u64 = y.shape.get(..ax).map_or(0, |d| d.iter().product());
+            let n_rows = *y.shape.get(ax).ok_or("scatter axis beyond the data")?;
+            let row_len: u64 = y.shape.get(ax + 1..).map_or(0, |d| d.iter().product());
+            let n_src = *u.shape.get(ax).ok_or("scatter axis beyond the updates")?;
+            let ulead: u64 = u.shape.get(..ax).map_or(0, |d| d.iter().product());
+            let urow: u64 = u.shape.get(ax + 1..).map_or(0, |d| d.iter().product());
+            if lead != 1 || ulead != 1 || n_rows != full[ax] as u64 || urow != row_len {
+                return Err("the scatter tile does not hold every destination row".into());
+            }
+            if [d.dtype, u.dtype, y.dtype] != [DType::F16; 3]
+                || ix.dtype != DType::I32
+                || ix.shape != u.shape
+            {
+                return Err("scatter operands are not f16 with per-element int32 indices".into());
+            }
+            for o in [&y, &u] {
+                if !contiguous(o.shape, o.strides, 2) {
+                    return Err("scatter tiles are not contiguous".into());
+                }
+            }
+            if !contiguous(ix.shape, ix.strides, 4) {
+                return Err("scatter indices are not contiguous".into());
+            }
+            let kind = match reduction {
+                gapc_ir::ScatterReduction::Add => "GAPC_SCATTER_EL_ADD",
+                gapc_ir::ScatterReduction::Max => "GAPC_SCATTER_EL_MAX",
+                gapc_ir::ScatterReduction::None => "GAPC_SCATTER_EL_NONE",
+                gapc_ir::ScatterReduction::Mul => "GAPC_SCATTER_EL_MUL",
+                other => return Err(format!("scatter reduction {other:?}")),
+            };
+            c.call = "fork";
+            c.args_type = "gapc_scatter_elements_f16_args_t";
+            c.entry = "gapc_scatter_elements_f16";
+            c.fields = vec![
+                ptr("src", "const gapc_f16_t", u.level, u.offset),
+                ptr("idx", "const int32_t", ix.level, ix.offset),
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("n_src", n_src),
+                int("n_rows", n_rows),
+                int("row_len", row_len),
+                sym("kind", kind),
+            ];
+        }
         KernelKind::ClusterElementwiseInt8 => {
             let num = numbers.ok_or("int8 elementwise needs the quantizer's parameters")?;
             let y = need(OperandRole::Output(0))?;
@@ -981,6 +1138,153 @@ fn in_full_hw(g: &Graph, k: &Kernel) -> Option<(u64, u64)> {
     }
 }
 
+/// Gather of whole rows (any element type): `y[i] = table[idx[i]]`.
+fn gather(
+    p: &Program,
+    g: &Graph,
+    k: &Kernel,
+    op: Option<&Op>,
+    c: &mut KernelCall,
+) -> Result<(), String> {
+    let need =
+        |role: OperandRole| operand(p, k, role).ok_or_else(|| format!("no {role:?} operand"));
+    let Some(Op::Gather { axis }) = op else {
+        return Err("not a gather".into());
+    };
+    let (t, ix, y) = (
+        need(OperandRole::Input(0))?,
+        need(OperandRole::Input(1))?,
+        need(OperandRole::Output(0))?,
+    );
+    let full = g
+        .value(g.node(k.node).input(0).ok_or("no table")?)
+        .ty
+        .shape
+        .static_dims()
+        .ok_or("dynamic shape")?;
+    let rank = full.len() as i64;
+    let ax = (if *axis < 0 { axis + rank } else { *axis }) as usize;
+    // Rows = the gathered axis; everything before it must be 1, the
+    // row is the (contiguous) rest of the tile.
+    let lead: u64 = t.shape.get(..ax).map_or(0, |d| d.iter().product());
+    let n_rows = *t.shape.get(ax).ok_or("gather axis beyond the table")?;
+    let row_len: u64 = t.shape.get(ax + 1..).map_or(0, |d| d.iter().product());
+    let elem = t.dtype.size_bytes() as u64;
+    if lead != 1 || n_rows != full[ax] as u64 || !contiguous(t.shape, t.strides, elem) {
+        return Err("the table tile does not hold every row contiguously".into());
+    }
+    let n_idx: u64 = ix.shape.iter().product();
+    if ix.dtype != DType::I32 || !contiguous(ix.shape, ix.strides, 4) {
+        return Err("indices are not contiguous int32".into());
+    }
+    if y.shape.iter().product::<u64>() != n_idx * row_len || !contiguous(y.shape, y.strides, elem) {
+        return Err("output tile is not the gathered rows".into());
+    }
+    c.call = "fork";
+    c.args_type = "gapc_gather_args_t";
+    c.entry = "gapc_gather_rows";
+    c.fields = vec![
+        ptr("table", "const void", t.level, t.offset),
+        ptr("idx", "const int32_t", ix.level, ix.offset),
+        ptr("y", "void", y.level, y.offset),
+        int("n_idx", n_idx),
+        int("n_rows", n_rows),
+        int("row_len", row_len),
+        int("elem_bytes", elem),
+    ];
+    Ok(())
+}
+
+/// Concat of a tile: the tile spans the whole concat axis of the output;
+/// each input is copied to its offset along that axis. An input operand is
+/// either already sliced to the tile (same extents off the concat axis) or
+/// whole (then read at the tile's origin).
+fn concat(
+    p: &Program,
+    g: &Graph,
+    k: &Kernel,
+    op: Option<&Op>,
+    c: &mut KernelCall,
+) -> Result<(), String> {
+    let Some(Op::Concat { axis }) = op else {
+        return Err("not a concat".into());
+    };
+    let y = operand(p, k, OperandRole::Output(0)).ok_or("no output operand")?;
+    let rank = y.shape.len();
+    let ax = (if *axis < 0 { axis + rank as i64 } else { *axis }) as usize;
+    let out_full = g
+        .value(*g.node(k.node).outputs.first().ok_or("no output")?)
+        .ty
+        .shape
+        .static_dims()
+        .ok_or("dynamic shape")?;
+    if ax >= rank || y.shape[ax] != out_full[ax] as u64 {
+        return Err("the concat tile does not span the concat axis".into());
+    }
+    let elem = y.dtype.size_bytes() as u64;
+    let origin = &k.geometry.out_origin;
+    let mut at = 0u64; // offset along the concat axis
+    let node = g.node(k.node);
+    for (i, v) in node.inputs.iter().enumerate() {
+        let Some(v) = v else { continue };
+        let x =
+            operand(p, k, OperandRole::Input(i as u32)).ok_or_else(|| format!("no input {i}"))?;
+        let full = g.value(*v).ty.shape.static_dims().ok_or("dynamic shape")?;
+        if x.shape.len() != rank || x.dtype.size_bytes() as u64 != elem {
+            return Err(format!("input {i}: rank or element size differs"));
+        }
+        let len = full[ax] as u64;
+        // Source offset: the tile origin on axes where the operand is whole.
+        let mut src_off = 0u64;
+        let mut shape = Vec::with_capacity(rank);
+        for d in 0..rank {
+            if d == ax {
+                if x.shape[d] != len {
+                    return Err(format!("input {i} is sliced along the concat axis"));
+                }
+                shape.push(len);
+            } else if x.shape[d] == y.shape[d] {
+                shape.push(y.shape[d]);
+            } else if x.shape[d] == full[d] as u64 {
+                src_off += origin.get(d).copied().unwrap_or(0) * x.strides[d];
+                shape.push(y.shape[d]);
+            } else {
+                return Err(format!(
+                    "input {i}: dim {d} is {} in a tile of {}",
+                    x.shape[d], y.shape[d]
+                ));
+            }
+        }
+        if shape.len() > crate::context::MAX_OPERAND_RANK {
+            return Err(format!(
+                "rank {} > {}",
+                shape.len(),
+                crate::context::MAX_OPERAND_RANK
+            ));
+        }
+        c.copies.push(vec![
+            ptr("dst", "uint8_t", y.level, y.offset + at * y.strides[ax]),
+            ptr("src", "const uint8_t", x.level, x.offset + src_off),
+            int("rank", rank as u64),
+            int("elem_bytes", elem),
+            array("shape", &shape),
+            array("dst_strides", y.strides),
+            array("src_strides", x.strides),
+        ]);
+        at += len;
+    }
+    if at != y.shape[ax] {
+        return Err(format!(
+            "inputs cover {at} of {} along the concat axis",
+            y.shape[ax]
+        ));
+    }
+    c.call = "copies";
+    c.entry = "gapc_cg_copy_nd";
+    c.args_type = "gapc_cg_copy_args_t";
+    Ok(())
+}
+
 /// Transposes and same-order copies as one strided N-d copy: for every output
 /// index, read the input at `sum(index[d] * src_strides[d])`.
 fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Result<(), String> {
@@ -989,7 +1293,9 @@ fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Re
         .iter()
         .filter(|o| o.access == Access::Read)
         .count();
-    if ins != 1 {
+    // Expand's second input is its (constant) target shape, not data.
+    let want = if matches!(op, Some(Op::Expand)) { 2 } else { 1 };
+    if ins != want {
         return Err(format!("data move with {ins} inputs"));
     }
     let x = operand(p, k, OperandRole::Input(0)).ok_or("no input operand")?;
@@ -1030,6 +1336,30 @@ fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Re
                 return Err("non-contiguous reshape copy".into());
             }
             (vec![n], vec![elem], vec![elem])
+        }
+        // Broadcast copy: dims where the input is 1 are read with stride 0.
+        Some(Op::Expand) => {
+            let r = y.shape.len();
+            if x.shape.len() > r {
+                return Err("expand to a lower rank".into());
+            }
+            let pad = r - x.shape.len();
+            let mut src = Vec::with_capacity(r);
+            for d in 0..r {
+                if d < pad {
+                    src.push(0);
+                    continue;
+                }
+                let (xs, st) = (x.shape[d - pad], x.strides[d - pad]);
+                if xs == y.shape[d] {
+                    src.push(st);
+                } else if xs == 1 {
+                    src.push(0);
+                } else {
+                    return Err(format!("expand of {:?} to {:?}", x.shape, y.shape));
+                }
+            }
+            (y.shape.to_vec(), src, y.strides.to_vec())
         }
         Some(other) => return Err(format!("{} data movement", other.name())),
         None => return Err("data movement of a node not in the graph".into()),
