@@ -82,6 +82,22 @@ fn tinydevo_patchifier_verifies_bit_exact() {
     assert!(line.contains("3 outputs"), "{line}");
 }
 
+/// The update graph: fp16 LayerNorm/FC/softmax-style scatter aggregation,
+/// gathers, concats, int32 index inputs; calibrated and verified on the
+/// committed 424-edge sample.
+#[test]
+fn tinydevo_update_verifies_bit_exact() {
+    let data = "models/data/tinydevo_update/calib.npz";
+    let d = repo().join(data);
+    let d = d.to_str().unwrap();
+    let s = compile_verify(
+        "models/onnx/tinydevo_update.onnx",
+        &["--dim", "edges=424", "--calib", d, "--verify-input", d],
+    );
+    let line = verified_line(&s);
+    assert!(line.contains("3 outputs"), "{line}");
+}
+
 /// The checker itself can fail: one flipped weight byte must be reported as
 /// an output mismatch naming the output.
 #[test]
