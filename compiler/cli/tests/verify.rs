@@ -225,3 +225,48 @@ fn riscv_build_under_qemu_matches_the_host() {
     assert!(la.lines().count() > 50);
     assert_eq!(la, lb, "RV32 job log differs from the host build");
 }
+
+/// OUT/c of TinyDEVO is byte-identical across runs and thread counts, and
+/// its public headers are reviewed as snapshots (`cargo insta review`).
+#[test]
+fn tinydevo_code_is_deterministic_and_headers_are_snapshotted() {
+    let model = repo().join("models/onnx/tinydevo_240x180_patchifier.onnx");
+    let run = |threads: &str| -> tempfile::TempDir {
+        let out = tempfile::tempdir().unwrap();
+        let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+            .arg("compile")
+            .arg(&model)
+            .args(["--calib", "random:2", "--net-name", "tinydevo", "-o"])
+            .arg(out.path())
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        out
+    };
+    let (a, b) = (run("1"), run("2"));
+    let mut files = Vec::new();
+    let mut stack = vec![a.path().join("c")];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                files.push(p.strip_prefix(a.path()).unwrap().to_path_buf());
+            }
+        }
+    }
+    files.sort();
+    assert!(files.len() > 15, "{files:?}");
+    for f in &files {
+        let (x, y) = (
+            std::fs::read(a.path().join(f)).unwrap(),
+            std::fs::read(b.path().join(f)).unwrap(),
+        );
+        assert!(x == y, "{} differs between runs", f.display());
+    }
+    let text = |f: &str| std::fs::read_to_string(a.path().join("c").join(f)).unwrap();
+    insta::assert_snapshot!("tinydevo_240x180_network_h", text("network.h"));
+    insta::assert_snapshot!("tinydevo_240x180_memory_map_h", text("memory_map.h"));
+}

@@ -73,6 +73,10 @@ pub struct IoCtx {
     pub bytes: u64,
     pub dtype: String,
     pub shape: String,
+    /// int8 I/O: the quantization (`real = scale·(q − zero_point)`).
+    pub int8: bool,
+    pub scale: String,
+    pub zero_point: i32,
 }
 
 #[derive(Serialize)]
@@ -247,7 +251,19 @@ pub fn build(
                         ),
                     });
                 }
+                let q = numbers
+                    .and_then(|n| n.storage(b.value))
+                    .and_then(|s| match s {
+                        gapc_quant::Storage::Int8 { scale, zero_point } => {
+                            Some((*scale, *zero_point))
+                        }
+                        _ => None,
+                    });
                 Ok(IoCtx {
+                    int8: q.is_some(),
+                    // Shortest text that reads back as the same f32.
+                    scale: q.map(|(s, _)| format!("{s:e}")).unwrap_or_default(),
+                    zero_point: q.map(|(_, z)| z).unwrap_or(0),
                     name: comment_text(&b.name),
                     macro_name: format!("{}_{}", prefix, ident.to_ascii_uppercase()),
                     ident: format!("{}_{}", prefix.to_ascii_lowercase(), ident),
