@@ -49,16 +49,16 @@ struct Checked {
 }
 
 /// `cargo run --offline --release --example host -- ARGS` in the emitted
-/// crate, with its own target directory (`GAPC_RUST_EMIT_TARGET`, default
-/// /work/target-rustemit-inner) shared by every emitted crate, so gapc-rt
-/// builds once.
-fn run_host(dir: &Path, args: &[PathBuf]) -> std::process::Output {
+/// crate `dir`, with the target directory `sub` under `GAPC_RUST_EMIT_TARGET`
+/// (default /work/target-rustemit-inner), kept between runs so gapc-rt
+/// builds once per model.
+fn run_host(dir: &Path, sub: &str, args: &[PathBuf]) -> std::process::Output {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target = std::env::var("GAPC_RUST_EMIT_TARGET")
         .unwrap_or_else(|_| "/work/target-rustemit-inner".into());
     Command::new(cargo)
         .current_dir(dir)
-        .env("CARGO_TARGET_DIR", target)
+        .env("CARGO_TARGET_DIR", Path::new(&target).join(sub))
         .args(["run", "--offline", "--release", "--quiet"])
         .args(["--example", "host", "--"])
         .args(args)
@@ -87,7 +87,8 @@ fn called_kernels(lib: &str) -> Vec<String> {
             if l.starts_with("ne16.enqueue(") {
                 return Some("ne16".to_string());
             }
-            l.split_once("(&args, out, s)").map(|(f, _)| f.to_string())
+            let (f, _) = l.split_once("(&args, out, s)")?;
+            Some(f.trim_start_matches("let _bad_index = ").to_string())
         })
         .collect();
     k.sort();
@@ -95,27 +96,49 @@ fn called_kernels(lib: &str) -> Vec<String> {
     k
 }
 
-/// Plans and quantizes `model` as `gapc compile --calib random:2` does,
-/// emits the Rust crate, builds and runs it, and compares with the reference.
-/// `cluster_only`: every layer on the cluster (`--engine '*=cluster'`).
-fn check_model(model: &str, cluster_only: bool) -> Checked {
+/// How a model is compiled for a check.
+#[derive(Default)]
+struct Setup<'a> {
+    /// Every layer on the cluster (`--engine '*=cluster'`).
+    cluster_only: bool,
+    /// `--dim NAME=N` flags.
+    dims: &'a [&'a str],
+    /// An .npz sample file for calibration and as the run's input
+    /// (`--calib F --verify-input F`); default: `random:2` and one random sample.
+    data: Option<&'a str>,
+}
+
+/// Plans and quantizes `model` as `gapc compile` does (without `data`: as
+/// the corrupted-weight test of verify.rs, `--calib random:2`), emits the
+/// Rust crate, builds and runs it, and compares with the reference.
+fn check_model(model: &str, setup: &Setup) -> Checked {
     let model = repo().join(model);
     let mut g = load::load_model(&model).unwrap().graph;
-    let opts = load::canon_options(load::metadata_dims(&g), gapc_ir::Layout::Nhwc);
+    let dim_flags: Vec<String> = setup.dims.iter().map(|d| d.to_string()).collect();
+    let mut dims = load::metadata_dims(&g);
+    dims.extend(load::parse_dims(&dim_flags).unwrap());
+    let opts = load::canon_options(dims, gapc_ir::Layout::Nhwc);
     gapc_passes::canonicalize(&mut g, &opts, &mut |_, _| {}).unwrap();
+    let data = setup.data.map(|d| repo().join(d));
     let flags = QuantFlags {
-        calib: Some("random:2".into()),
+        calib: Some(match &data {
+            Some(d) => d.to_str().unwrap().to_string(),
+            None => "random:2".into(),
+        }),
         precision: vec![],
         policy: None,
         weight_bits: 8,
         observer: "minmax".into(),
     };
-    let (qg, _, _) = gapc_cli::quantize::quantize_graph(&g, &flags).unwrap();
+    let (qg, _, _) = match &data {
+        Some(_) => gapc_cli::quantize::quantize_model(&model, &dim_flags, &g, &flags).unwrap(),
+        None => gapc_cli::quantize::quantize_graph(&g, &flags).unwrap(),
+    };
     let precs = compile::precisions_for_graph(&g, gapc_quant::precisions(&qg));
     let target = gapc_target::Target::builtin("gap9").unwrap();
     let popts = gapc_plan::PlanOptions {
         ne16_inexact: compile::ne16_inexact(&g, &qg),
-        engine_overrides: if cluster_only {
+        engine_overrides: if setup.cluster_only {
             vec![("*".to_string(), gapc_plan::EngineChoice::Cluster)]
         } else {
             Vec::new()
@@ -153,16 +176,20 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
     );
     assert_eq!(stubbed.len(), gapc_codegen::stubbed_jobs(&c_files));
 
+    // A name per model (and engine choice): its own inner target directory
+    // (tests run in parallel; each crate's binary lands at the same path
+    // of a target directory) and its GAPC_RUST_EMIT_KEEP copy.
+    let stem = model.with_extension("");
+    let name = stem.iter().rev().take(2).collect::<Vec<_>>();
+    let sub = format!(
+        "{}-{}{}",
+        name[1].to_string_lossy(),
+        name[0].to_string_lossy(),
+        if setup.cluster_only { "-cluster" } else { "" }
+    );
     let dir = tempfile::tempdir().unwrap();
     if let Ok(keep) = std::env::var("GAPC_RUST_EMIT_KEEP") {
-        // Debugging aid: a copy of the emitted crate and C, per model.
-        let stem = model.with_extension("");
-        let name = stem.iter().rev().take(2).collect::<Vec<_>>();
-        let sub = format!(
-            "{}-{}",
-            name[1].to_string_lossy(),
-            name[0].to_string_lossy()
-        );
+        // Debugging aid: a copy of the emitted crate and C.
         for (f, b) in files.iter().chain(&c_files) {
             let path = Path::new(&keep).join(&sub).join(f);
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -174,20 +201,33 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, b).unwrap();
     }
-    let inputs = gapc_quant::random_samples(&g, 1).unwrap().remove(0);
+    let inputs = match &data {
+        Some(d) => gapc_cli::quantize::read_samples(&g, d).unwrap().remove(0),
+        None => gapc_quant::random_samples(&g, 1).unwrap().remove(0),
+    };
     let mut args: Vec<PathBuf> = vec![dir.path().join("weights.bin"), dir.path().join("job.log")];
     for (i, io) in p.inputs.iter().enumerate() {
         let (_, t) = inputs.iter().find(|(n, _)| *n == io.name).unwrap();
-        assert_eq!(t.dtype(), io.dtype, "input '{}'", io.name);
+        // Index inputs: the program stores 64-bit indices as int32 (as verify.rs).
+        let bytes = match (t.data(), io.dtype) {
+            (gapc_ir::Data::I64(x), gapc_ir::DType::I32) => x
+                .iter()
+                .flat_map(|&v| i32::try_from(v).unwrap().to_le_bytes())
+                .collect(),
+            _ => {
+                assert_eq!(t.dtype(), io.dtype, "input '{}'", io.name);
+                tensor_bytes(t)
+            }
+        };
         let f = dir.path().join(format!("in{i}.bin"));
-        std::fs::write(&f, tensor_bytes(t)).unwrap();
+        std::fs::write(&f, bytes).unwrap();
         args.push(f);
     }
     let outs: Vec<PathBuf> = (0..p.outputs.len())
         .map(|i| dir.path().join(format!("out{i}.bin")))
         .collect();
     args.extend(outs.iter().cloned());
-    let r = run_host(dir.path(), &args);
+    let r = run_host(dir.path(), &sub, &args);
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(!stderr.contains("warning"), "warnings:\n{stderr}");
     let log = std::fs::read_to_string(dir.path().join("job.log")).unwrap_or_default();
@@ -241,7 +281,7 @@ fn check_model(model: &str, cluster_only: bool) -> Checked {
         *b ^= 0x5a;
     }
     std::fs::write(&blob, w).unwrap();
-    let r = run_host(dir.path(), &args);
+    let r = run_host(dir.path(), &sub, &args);
     let changed = !r.status.success()
         || p.outputs
             .iter()
@@ -267,7 +307,7 @@ fn thirdparty_cnns_rust_crates_equal_the_reference() {
         "models/thirdparty/torch_resnetish_ts/model.onnx",
         "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx",
     ] {
-        let c = check_model(m, false);
+        let c = check_model(m, &Setup::default());
         if m.contains("tf2onnx_cnn") {
             assert!(
                 c.stubbed.is_empty() && c.bytes > 0,
@@ -287,7 +327,13 @@ fn thirdparty_cnns_rust_crates_equal_the_reference() {
 #[test]
 fn batched_cluster_calls_equal_the_reference() {
     let m = "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx";
-    let c = check_model(m, true);
+    let c = check_model(
+        m,
+        &Setup {
+            cluster_only: true,
+            ..Setup::default()
+        },
+    );
     assert!(c.stubbed.is_empty(), "stubs {:?}", c.stubbed);
     assert!(c.batched > 0, "no batched call");
     eprintln!(
@@ -302,10 +348,36 @@ fn batched_cluster_calls_equal_the_reference() {
 /// 3, which NE16 refuses, in the C build too).
 #[test]
 fn tinydevo_patchifier_rust_crate_equals_the_reference() {
-    let c = check_model("models/onnx/tinydevo_240x180_patchifier.onnx", true);
+    let c = check_model(
+        "models/onnx/tinydevo_240x180_patchifier.onnx",
+        &Setup {
+            cluster_only: true,
+            ..Setup::default()
+        },
+    );
     assert!(c.stubbed.is_empty(), "stubs {:?}", c.stubbed);
     eprintln!(
         "tinydevo: {} jobs, {} output bytes equal; kernels {:?}",
+        c.jobs, c.bytes, c.kernels
+    );
+}
+
+/// The TinyDEVO update graph on its committed 424-edge sample: fp16
+/// LayerNorm and FC, gathers, per-element scatters, concats (several copies
+/// in one job), int32 index inputs; three outputs.
+#[test]
+fn tinydevo_update_rust_crate_equals_the_reference() {
+    let c = check_model(
+        "models/onnx/tinydevo_update.onnx",
+        &Setup {
+            dims: &["edges=424"],
+            data: Some("models/data/tinydevo_update/calib.npz"),
+            ..Setup::default()
+        },
+    );
+    assert!(c.stubbed.is_empty(), "stubs {:?}", c.stubbed);
+    eprintln!(
+        "tinydevo_update: {} jobs, {} output bytes equal; kernels {:?}",
         c.jobs, c.bytes, c.kernels
     );
 }

@@ -20,7 +20,13 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 /// Kernels lib.rs.tera defines itself (emitted only when called).
-const LOCAL_KERNELS: &[&str] = &["relu_i8", "relu16", "instancenorm_f16"];
+const LOCAL_KERNELS: &[&str] = &[
+    "relu_i8",
+    "relu16",
+    "instancenorm_f16",
+    "fc_f16_packed",
+    "scatter_elements_f16",
+];
 
 /// Jobs per generated function (keeps each function small for rustc).
 const JOBS_PER_FN: usize = 64;
@@ -166,16 +172,27 @@ struct KernelRs {
     /// Rust string literals naming the kernel and why it is missing.
     kernel_name: String,
     reason: String,
-    args_type: &'static str,
-    entry: &'static str,
     cores: u32,
     slot: u32,
     batch: u64,
-    ins: Vec<Span>,
-    out: Option<Span>,
-    fields: Vec<FieldRs>,
+    /// The runtime calls of the job, in order (several for a concat).
+    calls: Vec<CallRs>,
     table: Vec<crate::kernels::RequantRow>,
     shift: Option<Region>,
+}
+
+/// One gapc-rt call: its argument struct, the operand spans it borrows
+/// (`ins` as `i0, i1, ..`, `out`) and the struct's fields.
+#[derive(Serialize)]
+struct CallRs {
+    args_type: &'static str,
+    entry: &'static str,
+    ins: Vec<Span>,
+    out: Span,
+    fields: Vec<FieldRs>,
+    /// The kernel returns `Result<bool, _>` (an index was out of range;
+    /// ignored like the C build's NULL `bad_index`).
+    returns_bad: bool,
 }
 
 /// Text for a `//` comment: one line.
@@ -339,7 +356,7 @@ fn build(
         .iter()
         .filter_map(|j| j.kernel.as_ref())
         .filter(|k| k.call == "fork")
-        .map(|k| k.entry)
+        .flat_map(|k| k.calls.iter().map(|c| c.entry))
         .filter(|e| LOCAL_KERNELS.contains(e))
         .collect();
     support.sort_unstable();
@@ -416,28 +433,35 @@ fn kernel_rs(p: &Program, k: &Kernel, call: &KernelCall) -> KernelRs {
         call: call.call,
         kernel_name: rust_str(k.kernel.name()),
         reason: rust_str(&call.reason),
-        args_type: "",
-        entry: "",
         cores: call.cores,
         slot: call.slot,
         batch: call.batch,
-        ins: Vec::new(),
-        out: None,
-        fields: Vec::new(),
+        calls: Vec::new(),
         table: Vec::new(),
         shift: call.ne16_shift.clone(),
     };
-    if call.call != "ne16" && call.call != "fork" {
-        return r;
-    }
-    if let Err(reason) = translate(p, k, call, &mut r) {
-        r.call = "missing";
-        r.reason = rust_str(&reason);
-        r.ins.clear();
-        r.out = None;
-        r.fields.clear();
-        r.table.clear();
-        r.shift = None;
+    let calls: Result<Vec<CallRs>, String> = match call.call {
+        "ne16" | "fork" => {
+            translate(p, k, call, &call.fields, call.batch, &mut r.table).map(|c| vec![c])
+        }
+        // Several copies in order, each a copy_nd of its own.
+        "copies" => {
+            r.call = "fork";
+            call.copies
+                .iter()
+                .map(|f| translate(p, k, call, f, 1, &mut r.table))
+                .collect()
+        }
+        _ => return r,
+    };
+    match calls {
+        Ok(c) => r.calls = c,
+        Err(reason) => {
+            r.call = "missing";
+            r.reason = rust_str(&reason);
+            r.table.clear();
+            r.shift = None;
+        }
     }
     r
 }
@@ -487,8 +511,15 @@ fn overlap(a: &Span, b: &Span) -> bool {
 /// Re-expresses a runtime-c call (`call.args_type` and its fields) as a
 /// gapc-rt one. An error names what cannot be expressed (the job becomes
 /// an `Err` at run time, like the C stubs).
-fn translate(p: &Program, k: &Kernel, call: &KernelCall, r: &mut KernelRs) -> Result<(), String> {
-    let get = |name: &str| call.fields.iter().find(|f| f.name == name);
+fn translate(
+    p: &Program,
+    k: &Kernel,
+    call: &KernelCall,
+    c_fields: &[Field],
+    batch: u64,
+    table: &mut Vec<crate::kernels::RequantRow>,
+) -> Result<CallRs, String> {
+    let get = |name: &str| c_fields.iter().find(|f| f.name == name);
     let need = |name: &str| get(name).ok_or_else(|| format!("no field '{name}' in the C call"));
     let val = |name: &str| need(name).map(|f| f.value.clone());
     let lit_or = |name: &str, default: &str| {
@@ -511,16 +542,18 @@ fn translate(p: &Program, k: &Kernel, call: &KernelCall, r: &mut KernelRs) -> Re
         "gapc_elementwise_args_t" => ("Elementwise", "elementwise_f16", "y"),
         "gapc_relu_i8_args_t" => ("ReluI8", "relu_i8", "y"),
         "gapc_cg_copy_args_t" => ("CopyNd", "copy_nd", "dst"),
+        "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
+        "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
+        "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
+        "gapc_scatter_elements_f16_args_t" => ("ScatterElementsF16", "scatter_elements_f16", "y"),
         other => return Err(format!("no gapc-rt mapping for {other}")),
     };
-    r.args_type = args_type;
-    r.entry = entry;
-    let out = span_of(p, k, need(out_name)?, call.batch)?;
+    let out = span_of(p, k, need(out_name)?, batch)?;
     // Input slices, deduplicated; an input equal to the output is read in
     // place where the kernel allows it.
     let mut ins: Vec<Span> = Vec::new();
     let mut slot = |name: &str, in_place_ok: bool| -> Result<Option<usize>, String> {
-        let s = span_of(p, k, need(name)?, call.batch)?;
+        let s = span_of(p, k, need(name)?, batch)?;
         if s == out && in_place_ok {
             return Ok(None);
         }
@@ -653,7 +686,7 @@ fn translate(p: &Program, k: &Kernel, call: &KernelCall, r: &mut KernelRs) -> Re
                 "GAPC_POOL_AVG" => {
                     let zp = val("zp_in")?;
                     let t = call.tables.first().ok_or("average pool without a table")?;
-                    r.table = t
+                    *table = t
                         .rows
                         .iter()
                         .map(|x| crate::kernels::RequantRow {
@@ -754,12 +787,47 @@ fn translate(p: &Program, k: &Kernel, call: &KernelCall, r: &mut KernelRs) -> Re
                 fields.push(field(n, "u32s", val(n)?));
             }
         }
+        "LayerNormF16" => {
+            fields.push(input("x", slot("x", true)?));
+            fields.push(slice("gamma", must(slot("gamma", false)?, "gamma")?));
+            fields.push(slice("beta", must(slot("beta", false)?, "beta")?));
+            ints(&["rows", "n"], &mut fields)?;
+            fields.push(field("eps", "f32", val("eps")?));
+        }
+        "FcF16Packed" => {
+            fields.push(slice("x", must(slot("x", false)?, "x")?));
+            fields.push(slice("w", must(slot("w", false)?, "w")?));
+            fields.push(slice("params", must(slot("bias", false)?, "bias")?));
+            ints(&["m", "k", "n"], &mut fields)?;
+        }
+        "Gather" => {
+            fields.push(slice("table", must(slot("table", false)?, "table")?));
+            fields.push(slice("idx", must(slot("idx", false)?, "idx")?));
+            ints(&["n_idx", "n_rows", "row_len", "elem_bytes"], &mut fields)?;
+        }
+        "ScatterElementsF16" => {
+            fields.push(slice("src", must(slot("src", false)?, "src")?));
+            fields.push(slice("idx", must(slot("idx", false)?, "idx")?));
+            ints(&["n_src", "n_rows", "row_len"], &mut fields)?;
+            let kind = match val("kind")?.as_str() {
+                "GAPC_SCATTER_EL_ADD" => "ScatterEl::Add",
+                "GAPC_SCATTER_EL_MAX" => "ScatterEl::Max",
+                "GAPC_SCATTER_EL_NONE" => "ScatterEl::None",
+                "GAPC_SCATTER_EL_MUL" => "ScatterEl::Mul",
+                v => return Err(format!("scatter kind {v}")),
+            };
+            fields.push(field("kind", "lit", kind));
+        }
         _ => return Err(format!("no gapc-rt mapping for {args_type}")),
     }
-    r.ins = ins;
-    r.out = Some(out);
-    r.fields = fields;
-    Ok(())
+    Ok(CallRs {
+        args_type,
+        entry,
+        ins,
+        out,
+        fields,
+        returns_bad: entry == "gather_rows",
+    })
 }
 
 fn input(name: &'static str, s: Option<usize>) -> FieldRs {
