@@ -158,3 +158,59 @@ fn bad_net_names_and_template_overrides() {
     );
     assert!(file(&files, "src/lib.rs").contains("pub fn run("));
 }
+
+/// Schedule-only (no quantizer): the Convert job is a stub; the built crate
+/// runs every job before it, then stops with an error naming the job.
+#[test]
+fn a_stub_stops_the_run_naming_its_job() {
+    let (g, p) = plan_model(CNN, &[("unk__617", 1)]);
+    let rt = repo().join("runtime-rs").canonicalize().unwrap();
+    let files = emit_rust(&p, &g, None, &schedule_only("cnn"), rt.to_str().unwrap()).unwrap();
+    let lib = file(&files, "src/lib.rs");
+    let stub: usize = lib
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("unsupported("))
+        .and_then(|l| l.split(',').next())
+        .and_then(|n| n.parse().ok())
+        .expect("a stub");
+    let dir = tempfile::tempdir().unwrap();
+    gapc_codegen::host::write_files(dir.path(), &files).unwrap();
+    let mut args = vec![dir.path().join("weights.bin"), dir.path().join("job.log")];
+    for (i, io) in p.inputs.iter().enumerate() {
+        let bytes = io.shape.iter().product::<u64>() as usize * io.dtype.size_bytes();
+        let f = dir.path().join(format!("in{i}.bin"));
+        std::fs::write(&f, vec![0u8; bytes]).unwrap();
+        args.push(f);
+    }
+    for i in 0..p.outputs.len() {
+        args.push(dir.path().join(format!("out{i}.bin")));
+    }
+    let target = std::env::var("GAPC_RUST_EMIT_TARGET")
+        .unwrap_or_else(|_| "/work/target-rustemit-inner".into());
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let r = std::process::Command::new(cargo)
+        .current_dir(dir.path())
+        .env(
+            "CARGO_TARGET_DIR",
+            Path::new(&target).join("codegen-schedule-only"),
+        )
+        .args(["run", "--offline", "--release", "--quiet"])
+        .args(["--example", "host", "--"])
+        .args(&args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "ran past the stub");
+    assert!(
+        stderr.contains(&format!("job {stub}: Convert is not supported")),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("warning"), "{stderr}");
+    let log = std::fs::read_to_string(dir.path().join("job.log")).unwrap();
+    let (want, _) = gapc_codegen::joblog::expected(&p, stub + 1);
+    assert_eq!(log.lines().collect::<Vec<_>>(), want);
+    assert!(
+        stub > 40,
+        "conv, pool, NE16, FC jobs ran first (stub at j{stub})"
+    );
+}
