@@ -106,6 +106,15 @@ typedef struct {
 /* Standalone int8 ReLU (one not fused into a conv's clip); splits elements. */
 void gapc_relu_i8(void *args);
 
+typedef struct {
+    const int8_t *x;
+    int8_t *y; /* may alias x */
+    uint32_t n;
+    int32_t lo, hi; /* y = min(max(x, lo), hi): Clip with constant bounds */
+} gapc_clip_i8_args_t;
+/* int8 Clip (ReLU6 and friends) on the input's grid; splits elements. */
+void gapc_clip_i8(void *args);
+
 /* ---------------------------------------------------------- NE16 host ---- */
 
 typedef enum {

@@ -149,6 +149,19 @@ void gapc_relu_i8(void *args)
     }
 }
 
+void gapc_clip_i8(void *args)
+{
+    const gapc_clip_i8_args_t *a = (const gapc_clip_i8_args_t *)args;
+    uint32_t i0, i1;
+    gapc_core_split(a->n, &i0, &i1);
+    for (uint32_t i = i0; i < i1; i++) {
+        int32_t v = a->x[i];
+        v = v < a->lo ? a->lo : v;
+        v = v > a->hi ? a->hi : v;
+        a->y[i] = (int8_t)v;
+    }
+}
+
 void gapc_concat_i8(void *args)
 {
     const gapc_concat_i8_args_t *a = (const gapc_concat_i8_args_t *)args;

@@ -1038,6 +1038,25 @@ fn map(
             let n: u64 = y.shape.iter().product();
             let elem = y.dtype.size_bytes() as u64;
             match num.node(k.node)? {
+                NodeQuant::Clip { lo, hi } => {
+                    let x = need(OperandRole::Input(0))?;
+                    if !contiguous(x.shape, x.strides, elem)
+                        || !contiguous(y.shape, y.strides, elem)
+                        || x.shape.iter().product::<u64>() != n
+                    {
+                        return Err("clip of a non-contiguous tile".into());
+                    }
+                    c.call = "fork";
+                    c.args_type = "gapc_clip_i8_args_t";
+                    c.entry = "gapc_clip_i8";
+                    c.fields = vec![
+                        ptr("x", "const int8_t", x.level, x.offset),
+                        ptr("y", "int8_t", y.level, y.offset),
+                        int("n", n),
+                        sint("lo", i64::from(*lo)),
+                        sint("hi", i64::from((*hi).max(*lo))),
+                    ];
+                }
                 NodeQuant::Relu { zero_point } => {
                     let x = need(OperandRole::Input(0))?;
                     if !contiguous(x.shape, x.strides, elem)

@@ -93,9 +93,9 @@ impl<'a> Numbers<'a> {
             .flatten()
     }
 
-    /// Whether canonical constant `v` is read only by pass-through nodes
-    /// (a positive scalar folded into the output scale): the kernels never
-    /// read its bytes.
+    /// Whether canonical constant `v` is read only by pass-through nodes (a
+    /// positive scalar folded into the output scale) or as int8 Clip bounds
+    /// (baked into the call): the kernels never read its bytes.
     pub fn folded_constant(&self, v: ValueId) -> bool {
         let g = &self.qg.graph;
         let mut readers = g
@@ -104,7 +104,12 @@ impl<'a> Numbers<'a> {
             .filter(|&&n| g.node(n).inputs.contains(&Some(v)))
             .peekable();
         readers.peek().is_some()
-            && readers.all(|&n| matches!(self.qg.nodes.get(n), Some(NodeQuant::Passthrough)))
+            && readers.all(|&n| {
+                matches!(
+                    self.qg.nodes.get(n),
+                    Some(NodeQuant::Passthrough | NodeQuant::Clip { .. })
+                )
+            })
     }
 
     /// Storage of canonical value `v`.

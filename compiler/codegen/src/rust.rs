@@ -22,6 +22,7 @@ use std::path::PathBuf;
 /// Kernels lib.rs.tera defines itself (emitted only when called).
 const LOCAL_KERNELS: &[&str] = &[
     "relu_i8",
+    "clip_i8",
     "relu16",
     "instancenorm_f16",
     "fc_f16_packed",
@@ -541,6 +542,7 @@ fn translate(
         }
         "gapc_elementwise_args_t" => ("Elementwise", "elementwise_f16", "y"),
         "gapc_relu_i8_args_t" => ("ReluI8", "relu_i8", "y"),
+        "gapc_clip_i8_args_t" => ("ClipI8", "clip_i8", "y"),
         "gapc_cg_copy_args_t" => ("CopyNd", "copy_nd", "dst"),
         "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
@@ -779,6 +781,12 @@ fn translate(
             fields.push(slice("x", must(slot("x", false)?, "x")?));
             fields.push(field("n", "lit", val("n")?));
             fields.push(field("zero_point", "lit", val("zero_point")?));
+        }
+        "ClipI8" => {
+            fields.push(input("x", slot("x", true)?));
+            fields.push(field("n", "lit", val("n")?));
+            fields.push(field("lo", "lit", val("lo")?));
+            fields.push(field("hi", "lit", val("hi")?));
         }
         "CopyNd" => {
             fields.push(slice("src", must(slot("src", false)?, "src")?));

@@ -133,6 +133,11 @@ pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
         | Op::Identity
         | Op::Dropout => true,
         Op::Pad { mode } => *mode == gapc_ir::PadMode::Constant,
+        // ReLU6-style clips: constant (scalar) bounds only.
+        Op::Clip => node.inputs.iter().skip(1).flatten().all(|v| {
+            g.const_data(*v)
+                .is_some_and(|t| t.dims().iter().product::<usize>() == 1)
+        }),
         _ => false,
     }
 }

@@ -118,6 +118,9 @@ pub enum NodeQuant {
     Add(AddParams),
     /// int8 ReLU on its own: `max(q, zero_point)`.
     Relu { zero_point: i32 },
+    /// int8 Clip with constant bounds, same scale in and out:
+    /// `clamp(q, lo, hi)` with the bounds quantized on the input's grid.
+    Clip { lo: i32, hi: i32 },
     /// Average pool: `requantize(Σ(q − zp_in), by_count[count])`.
     AvgPool {
         zp_in: i32,
@@ -500,6 +503,33 @@ impl Builder<'_> {
                     s * c
                 };
                 self.nodes[n] = NodeQuant::Passthrough;
+                self.set_output(
+                    out,
+                    Storage::Int8 {
+                        scale: s,
+                        zero_point: z,
+                    },
+                );
+            }
+            Op::Clip => {
+                let (s, z) = self.int8_of(x0);
+                let bound =
+                    |slot: usize, default: i32| -> Result<i32, QuantError> {
+                        match node.input(slot) {
+                            None => Ok(default),
+                            Some(v) => {
+                                let t = self.g.const_data(v).and_then(|t| t.as_f32()).ok_or_else(
+                                    || node_err(&self.g, n, "int8 Clip needs constant bounds"),
+                                )?;
+                                let b = *t
+                                    .first()
+                                    .ok_or_else(|| node_err(&self.g, n, "empty Clip bound"))?;
+                                Ok(quantize_f32(b, (1.0 / s as f64) as f32, z))
+                            }
+                        }
+                    };
+                let (lo, hi) = (bound(1, -128)?, bound(2, 127)?);
+                self.nodes[n] = NodeQuant::Clip { lo, hi };
                 self.set_output(
                     out,
                     Storage::Int8 {

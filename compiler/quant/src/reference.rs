@@ -292,6 +292,14 @@ fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<T
                 .collect();
             Ok(vec![tensor(out_dims(0), Data::I8(q))?])
         }
+        NodeQuant::Clip { lo, hi } => {
+            let x = i8s(req(ins, 0)?)?;
+            let q: Vec<i8> = x
+                .iter()
+                .map(|&v| i32::from(v).clamp(*lo, (*hi).max(*lo)) as i8)
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
         NodeQuant::Relu { zero_point } => {
             let x = i8s(req(ins, 0)?)?;
             let q: Vec<i8> = x
