@@ -103,6 +103,9 @@ struct Setup<'a> {
     cluster_only: bool,
     /// `--dim NAME=N` flags.
     dims: &'a [&'a str],
+    /// An operator test case: its weights need not reach the outputs (or
+    /// there are none), so no corrupted-weight check.
+    op_case: bool,
     /// An .npz sample file for calibration and as the run's input
     /// (`--calib F --verify-input F`); default: `random:2` and one random sample.
     data: Option<&'a str>,
@@ -271,6 +274,15 @@ fn check_model(model: &str, setup: &Setup) -> Checked {
     }
     assert!(compared > 0);
 
+    if setup.op_case {
+        return Checked {
+            jobs: p.jobs.len(),
+            bytes: compared,
+            kernels: called_kernels(&lib),
+            stubbed,
+            batched: lib.matches("for b in 0..").count(),
+        };
+    }
     // The comparison can fail: with the last weights buffer (the final
     // layer's parameters) corrupted, some output differs (or NE16 refuses
     // the parameters).
@@ -380,4 +392,61 @@ fn tinydevo_update_rust_crate_equals_the_reference() {
         "tinydevo_update: {} jobs, {} output bytes equal; kernels {:?}",
         c.jobs, c.bytes, c.kernels
     );
+}
+
+/// Operator cases (models/ops/cases) covering conv variants, pools, fp16
+/// LayerNorm, int8 Clip, unary ops and transposes: each equals the
+/// reference, or stops at the same stubs as the C build.
+#[test]
+fn op_cases_equal_the_reference() {
+    let mut ran = 0;
+    for c in [
+        "avgpool_2x2_s2",
+        "avgpool_pads_exclude_pad",
+        "avgpool_pads_include_pad",
+        "clip_only_min",
+        "clip_relu6",
+        "constant_value_floats",
+        "conv_1x1",
+        "conv_3x3_nobias",
+        "conv_7x7_stride2_pad3",
+        "conv_autopad_same_lower",
+        "conv_autopad_valid",
+        "conv_depthwise",
+        "conv_depthwise_mult2_stride2",
+        "conv_dilation2",
+        "conv_group2",
+        "conv_pads_asymmetric",
+        "conv_rect_kernel_stride",
+        "conv_stride2",
+        "exp",
+        "gemm_alpha_beta_scalar_c",
+        "globalavgpool",
+        "init_float16_typed_cast",
+        "layernorm_axis1",
+        "layernorm_axis_last",
+        "maxpool_3x3_s2_pad1",
+        "relu",
+        "sigmoid",
+        "softmax_op13_default",
+        "tanh",
+        "transpose_nchw_to_nhwc",
+    ] {
+        let m = format!("models/ops/cases/{c}/model.onnx");
+        let k = check_model(
+            &m,
+            &Setup {
+                op_case: true,
+                ..Setup::default()
+            },
+        );
+        if k.stubbed.is_empty() {
+            ran += 1;
+        }
+        eprintln!(
+            "{c}: {} jobs, {} output bytes equal, stubbed {:?}; kernels {:?}",
+            k.jobs, k.bytes, k.stubbed, k.kernels
+        );
+    }
+    assert!(ran >= 20, "only {ran} op cases ran to the end");
 }
