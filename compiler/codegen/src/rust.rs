@@ -60,7 +60,8 @@ struct RustCtx {
     net: String,
     program_name: String,
     target: String,
-    /// TOML basic-string body of the runtime's path.
+    /// TOML basic-string bodies of the program's name and the runtime's path.
+    program_toml: String,
     rt_path: String,
     embed_weights: bool,
     job_count: usize,
@@ -374,6 +375,7 @@ fn build(
         net: opts.net_name.clone(),
         program_name: line_text(&p.name),
         target: line_text(&p.target),
+        program_toml: toml_str(&p.name),
         rt_path: toml_str(rt_path),
         embed_weights: opts.weights == WeightsMode::CArrays,
         job_count: p.jobs.len(),
