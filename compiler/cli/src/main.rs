@@ -121,8 +121,9 @@ struct CompileArgs {
     #[command(flatten)]
     quant: gapc_cli::quantize::QuantFlags,
     /// Code to write: `c` (OUT/c/: network.c/.h, memory_map.h, weights,
-    /// runtime-c copy, host and GAP SDK makefiles) or `none`.
-    #[arg(long, value_enum, default_value = "c")]
+    /// runtime-c copy, host, RISC-V and GAP SDK makefiles), `rust` (OUT/rust/:
+    /// a no_std crate over a gapc-rt copy), `all` (both) or `none`.
+    #[arg(long, value_enum, default_value = "all")]
     emit: EmitArg,
     /// How the weights reach the device: a binary image (OUT/c/weights.bin,
     /// copied by <net>_init) or C arrays compiled in (small models).
@@ -147,7 +148,18 @@ struct CompileArgs {
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum EmitArg {
     C,
+    Rust,
+    All,
     None,
+}
+
+impl EmitArg {
+    fn c(self) -> bool {
+        matches!(self, EmitArg::C | EmitArg::All)
+    }
+    fn rust(self) -> bool {
+        matches!(self, EmitArg::Rust | EmitArg::All)
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -388,7 +400,8 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         ),
     ];
     let mut code = Vec::new();
-    if a.emit == EmitArg::C {
+    let mut rust_code = Vec::new();
+    if a.emit != EmitArg::None {
         let net = match &a.net_name {
             Some(n) => n.clone(),
             None => gapc_cli::compile::net_name_of(&a.model),
@@ -403,21 +416,37 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         // A kernel the runtime lacks is emitted as a stub that aborts naming
         // the job; --verify then fails on it, plain compiles say so below.
         eo.unknown_weights = gapc_codegen::UnknownWeights::Error;
-        code = gapc_codegen::emit_c(program, &planned.graph, Some(&qg), &eo)
-            .context("code generation failed")?;
-        files.extend(
-            code.iter()
-                .map(|(p, b)| (PathBuf::from("c").join(p), b.clone())),
-        );
+        if a.emit.c() {
+            code = gapc_codegen::emit_c(program, &planned.graph, Some(&qg), &eo)
+                .context("code generation (C) failed")?;
+            files.extend(
+                code.iter()
+                    .map(|(p, b)| (PathBuf::from("c").join(p), b.clone())),
+            );
+        }
+        if a.emit.rust() {
+            rust_code = gapc_codegen::emit_rust_standalone(program, &planned.graph, Some(&qg), &eo)
+                .context("code generation (Rust) failed")?;
+            files.extend(
+                rust_code
+                    .iter()
+                    .map(|(p, b)| (PathBuf::from("rust").join(p), b.clone())),
+            );
+        }
     }
     output::write_files_atomically(&a.out, &files)?;
     print_summary(&a.model.display().to_string(), program, &report);
     eprintln!(
         "wrote {}/{{report.json,report.md,trace.json,memory_map.json,program.txt{}}}",
         a.out.display(),
-        if a.emit == EmitArg::C { ",c/" } else { "" }
+        match a.emit {
+            EmitArg::All => ",c/,rust/",
+            EmitArg::C => ",c/",
+            EmitArg::Rust => ",rust/",
+            EmitArg::None => "",
+        }
     );
-    if a.emit == EmitArg::C {
+    if a.emit.c() {
         let stubs = gapc_codegen::stubbed_jobs(&code);
         if stubs > 0 {
             eprintln!(
@@ -428,8 +457,8 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         }
     }
     if a.verify {
-        if a.emit != EmitArg::C {
-            bail!("--verify needs --emit c");
+        if a.emit == EmitArg::None {
+            bail!("--verify needs code: --emit c, rust or all");
         }
         let inputs = match &a.verify_input {
             Some(f) => gapc_cli::quantize::read_samples(&g, f)?
@@ -441,9 +470,16 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
                 .next()
                 .context("no random sample")?,
         };
-        eprintln!("verifying: building OUT/c on the host and running it against the quantized reference...");
-        let v = gapc_cli::verify::verify(program, &qg, &code, &inputs, true)
-            .context("--verify failed")?;
+        eprintln!("verifying: building the emitted code on the host and running it against the quantized reference...");
+        let v = gapc_cli::verify::verify_all(
+            program,
+            &qg,
+            a.emit.c().then_some(code.as_slice()),
+            a.emit.rust().then_some(rust_code.as_slice()),
+            &inputs,
+            true,
+        )
+        .context("--verify failed")?;
         println!(
             "verified: {} outputs bit-exact with the quantized reference ({} bytes), job log equal to the Program ({} jobs), builds: {}",
             v.outputs.len(),

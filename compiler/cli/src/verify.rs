@@ -95,14 +95,84 @@ pub fn verify(
     inputs: &[(String, Tensor)],
     sanitize: bool,
 ) -> Result<Verified> {
+    verify_all(p, qg, Some(files), None, inputs, sanitize)
+}
+
+/// [`verify`] for the C files (`OUT/c/`) and/or the Rust crate
+/// (`OUT/rust/`, built with `cargo --offline`).
+pub fn verify_all(
+    p: &Program,
+    qg: &QuantizedGraph,
+    c_files: Option<&[(PathBuf, Vec<u8>)]>,
+    rust_files: Option<&[(PathBuf, Vec<u8>)]>,
+    inputs: &[(String, Tensor)],
+    sanitize: bool,
+) -> Result<Verified> {
     let expected = reference_outputs(p, qg, inputs)?;
-    let mut raw_inputs = Vec::new();
+    let raw_inputs = raw_inputs(p, inputs)?;
+    let dir = tempdir()?;
+    let mut checked = Vec::new();
+    let mut done: Vec<&'static str> = Vec::new();
+    if let Some(files) = c_files {
+        let cdir = dir.join("c");
+        host::write_files(&cdir, files)?;
+        let weights = files
+            .iter()
+            .any(|(f, _)| f.as_os_str() == "weights.bin")
+            .then(|| cdir.join("weights.bin"));
+        let mut builds = vec![Build::Plain];
+        if sanitize {
+            builds.push(Build::Sanitize);
+        }
+        for b in builds {
+            let exe = host::build(&cdir, b)?;
+            let run = host::run(
+                &cdir,
+                &exe,
+                weights.as_deref(),
+                &raw_inputs,
+                p.outputs.len(),
+            )?;
+            gapc_codegen::joblog::check(p, &run.log, p.jobs.len()).map_err(|e| {
+                anyhow::anyhow!("{}: the job log differs from the Program: {e}", b.target())
+            })?;
+            checked = compare(b.target(), p, &expected, &run.outputs)?;
+            done.push(b.target());
+        }
+    }
+    if let Some(files) = rust_files {
+        let (outs, log) = run_rust(&dir.join("rust"), files, &raw_inputs, p.outputs.len())?;
+        let (want, _) = gapc_codegen::joblog::expected(p, p.jobs.len());
+        let got: Vec<&str> = log.lines().collect();
+        if let Some(i) = (0..want.len().max(got.len()))
+            .find(|&i| got.get(i) != want.get(i).map(String::as_str).as_ref())
+        {
+            bail!(
+                "rust crate: the job log differs from the Program at line {i}: expected {:?}, logged {:?}",
+                want.get(i),
+                got.get(i)
+            );
+        }
+        checked = compare("rust crate", p, &expected, &outs)?;
+        done.push("rust crate");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(Verified {
+        outputs: checked,
+        jobs: p.jobs.len(),
+        builds: done,
+    })
+}
+
+/// The raw bytes of every Program input (64-bit indices narrowed to the
+/// program's int32).
+fn raw_inputs(p: &Program, inputs: &[(String, Tensor)]) -> Result<Vec<Vec<u8>>> {
+    let mut raw = Vec::new();
     for io in &p.inputs {
         let (_, t) = inputs
             .iter()
             .find(|(n, _)| *n == io.name)
             .with_context(|| format!("no verification input for '{}'", io.name))?;
-        // Index inputs: the program stores 64-bit indices as int32.
         if let (Data::I64(x), gapc_ir::DType::I32) = (t.data(), io.dtype) {
             let mut b = Vec::with_capacity(x.len() * 4);
             for &v in x {
@@ -111,7 +181,7 @@ pub fn verify(
                 })?;
                 b.extend(n.to_le_bytes());
             }
-            raw_inputs.push(b);
+            raw.push(b);
             continue;
         }
         if t.dtype() != io.dtype {
@@ -122,66 +192,106 @@ pub fn verify(
                 io.dtype
             );
         }
-        raw_inputs.push(tensor_bytes(t));
+        raw.push(tensor_bytes(t));
     }
-    let dir = tempdir()?;
-    host::write_files(&dir, files)?;
-    let weights = files
-        .iter()
-        .any(|(f, _)| f.as_os_str() == "weights.bin")
-        .then(|| dir.join("weights.bin"));
-    let mut builds = vec![Build::Plain];
-    if sanitize {
-        builds.push(Build::Sanitize);
-    }
+    Ok(raw)
+}
+
+/// One run's outputs against the reference's, byte for byte.
+fn compare(
+    what: &str,
+    p: &Program,
+    expected: &[Tensor],
+    got: &[Vec<u8>],
+) -> Result<Vec<(String, usize)>> {
     let mut checked = Vec::new();
-    for b in &builds {
-        let exe = host::build(&dir, *b)?;
-        let run = host::run(&dir, &exe, weights.as_deref(), &raw_inputs, p.outputs.len())?;
-        gapc_codegen::joblog::check(p, &run.log, p.jobs.len()).map_err(|e| {
-            anyhow::anyhow!("{}: the job log differs from the Program: {e}", b.target())
-        })?;
-        checked.clear();
-        for ((io, want), got) in p.outputs.iter().zip(&expected).zip(&run.outputs) {
-            if want.dtype() != io.dtype {
-                bail!(
-                    "output '{}': the reference stores it as {}, the program as {}",
-                    io.name,
-                    want.dtype(),
-                    io.dtype
-                );
-            }
-            let want = tensor_bytes(want);
-            if want.len() != got.len() {
-                bail!(
-                    "{}: output '{}' has {} bytes, the reference {}",
-                    b.target(),
-                    io.name,
-                    got.len(),
-                    want.len()
-                );
-            }
-            if let Some((first, count)) = mismatch(&want, got, io.dtype.size_bytes()) {
-                let e = io.dtype.size_bytes();
-                bail!(
-                    "{}: output '{}' differs from the quantized reference in {count} of {} elements; \
-                     first at element {first}: emitted {:02x?}, reference {:02x?}",
-                    b.target(),
-                    io.name,
-                    want.len() / e.max(1),
-                    &got[first * e..(first + 1) * e],
-                    &want[first * e..(first + 1) * e]
-                );
-            }
-            checked.push((io.name.clone(), want.len()));
+    for ((io, want), got) in p.outputs.iter().zip(expected).zip(got) {
+        if want.dtype() != io.dtype {
+            bail!(
+                "output '{}': the reference stores it as {}, the program as {}",
+                io.name,
+                want.dtype(),
+                io.dtype
+            );
         }
+        let want = tensor_bytes(want);
+        if want.len() != got.len() {
+            bail!(
+                "{what}: output '{}' has {} bytes, the reference {}",
+                io.name,
+                got.len(),
+                want.len()
+            );
+        }
+        if let Some((first, count)) = mismatch(&want, got, io.dtype.size_bytes()) {
+            let e = io.dtype.size_bytes();
+            bail!(
+                "{what}: output '{}' differs from the quantized reference in {count} of {} elements; \
+                 first at element {first}: emitted {:02x?}, reference {:02x?}",
+                io.name,
+                want.len() / e.max(1),
+                &got[first * e..(first + 1) * e],
+                &want[first * e..(first + 1) * e]
+            );
+        }
+        checked.push((io.name.clone(), want.len()));
     }
-    let _ = std::fs::remove_dir_all(&dir);
-    Ok(Verified {
-        outputs: checked,
-        jobs: p.jobs.len(),
-        builds: builds.iter().map(|b| b.target()).collect(),
-    })
+    Ok(checked)
+}
+
+/// Builds the emitted Rust crate in `dir` with `cargo run --offline
+/// --release --example host` and runs it: (outputs, job log).
+fn run_rust(
+    dir: &std::path::Path,
+    files: &[(PathBuf, Vec<u8>)],
+    inputs: &[Vec<u8>],
+    outputs: usize,
+) -> Result<(Vec<Vec<u8>>, String)> {
+    host::write_files(dir, files)?;
+    let mut args: Vec<PathBuf> = vec![dir.join("weights.bin"), dir.join("jobs.log")];
+    for (i, b) in inputs.iter().enumerate() {
+        let f = dir.join(format!("in{i}.raw"));
+        std::fs::write(&f, b).with_context(|| format!("cannot write {}", f.display()))?;
+        args.push(f);
+    }
+    let outs: Vec<PathBuf> = (0..outputs)
+        .map(|i| dir.join(format!("out{i}.raw")))
+        .collect();
+    args.extend(outs.iter().cloned());
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let r = std::process::Command::new(&cargo)
+        .current_dir(dir)
+        .env("CARGO_TARGET_DIR", dir.join("target"))
+        .args([
+            "run",
+            "--offline",
+            "--release",
+            "--quiet",
+            "--example",
+            "host",
+            "--",
+        ])
+        .args(&args)
+        .output()
+        .with_context(|| format!("cannot run `{cargo}` to build the emitted Rust crate"))?;
+    if !r.status.success() {
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&r.stdout),
+            String::from_utf8_lossy(&r.stderr)
+        );
+        let head: Vec<&str> = text.lines().take(40).collect();
+        bail!(
+            "the emitted Rust crate failed to build or run:\n{}",
+            head.join("\n")
+        );
+    }
+    let mut got = Vec::new();
+    for o in &outs {
+        got.push(std::fs::read(o).with_context(|| format!("cannot read {}", o.display()))?);
+    }
+    let log = std::fs::read_to_string(dir.join("jobs.log")).context("no Rust job log")?;
+    Ok((got, log))
 }
 
 /// A fresh directory under the system temp dir (removed on success; kept

@@ -50,12 +50,12 @@ struct Checked {
 
 /// `cargo run --offline --release --example host -- ARGS` in the emitted
 /// crate `dir`, with the target directory `sub` under `GAPC_RUST_EMIT_TARGET`
-/// (default /work/target-rustemit-inner), kept between runs so gapc-rt
+/// (default: this test target's scratch directory), kept between runs so gapc-rt
 /// builds once per model.
 fn run_host(dir: &Path, sub: &str, args: &[PathBuf]) -> std::process::Output {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let target = std::env::var("GAPC_RUST_EMIT_TARGET")
-        .unwrap_or_else(|_| "/work/target-rustemit-inner".into());
+        .unwrap_or_else(|_| format!("{}/rust-emit", env!("CARGO_TARGET_TMPDIR")));
     Command::new(cargo)
         .current_dir(dir)
         .env("CARGO_TARGET_DIR", Path::new(&target).join(sub))

@@ -15,6 +15,7 @@ mod names;
 mod numbers;
 mod render;
 mod runtime;
+mod runtime_rs;
 mod rust;
 mod weights;
 
@@ -170,4 +171,19 @@ pub fn emit_rust(
     rt_path: &str,
 ) -> Result<Vec<(PathBuf, Vec<u8>)>, CodegenError> {
     rust::emit(program, graph, quant, opts, rt_path)
+}
+
+/// [`emit_rust`] with the gapc-rt sources shipped in `gapc-rt/` next to the
+/// crate (its dependency path), so `OUT/rust/` builds offline on its own.
+pub fn emit_rust_standalone(
+    program: &Program,
+    graph: &Graph,
+    quant: Option<&QuantizedGraph>,
+    opts: &EmitOptions,
+) -> Result<Vec<(PathBuf, Vec<u8>)>, CodegenError> {
+    let mut files = rust::emit(program, graph, quant, opts, "gapc-rt")?;
+    for (path, text) in runtime_rs::FILES {
+        files.push((PathBuf::from(path), text.as_bytes().to_vec()));
+    }
+    Ok(files)
 }
