@@ -601,7 +601,10 @@ fn map(
             c.batch = nb;
             let pad = k.geometry.pad;
             let (kernel, strides, include_pad, avg) = match op {
-                Some(Op::MaxPool(a)) => (a.kernel, a.strides, false, false),
+                Some(Op::MaxPool(a)) if a.dilations == [1, 1] => {
+                    (a.kernel, a.strides, false, false)
+                }
+                Some(Op::MaxPool(_)) => return Err("dilated max pool".into()),
                 Some(Op::AveragePool(a)) => {
                     if a.ceil_mode {
                         return Err("average pool with ceil_mode".into());

@@ -105,10 +105,20 @@ impl<'a> Numbers<'a> {
             .peekable();
         readers.peek().is_some()
             && readers.all(|&n| {
-                matches!(
-                    self.qg.nodes.get(n),
-                    Some(NodeQuant::Passthrough | NodeQuant::Clip { .. })
-                )
+                let node = g.node(n);
+                match self.qg.nodes.get(n) {
+                    // Mul/Div by a positive scalar folded into the output scale.
+                    Some(NodeQuant::Passthrough) => gapc_quant::ptq::positive_scalar_const(g, node)
+                        .is_some_and(|(slot, _)| {
+                            node.inputs
+                                .iter()
+                                .enumerate()
+                                .all(|(i, x)| *x != Some(v) || i != slot)
+                        }),
+                    // Clip bounds (inputs 1 and 2), not the clipped value.
+                    Some(NodeQuant::Clip { .. }) => node.input(0) != Some(v),
+                    _ => false,
+                }
             })
     }
 

@@ -372,13 +372,7 @@ pub fn build(
         role: OperandRole::Input(i as u32),
         access: Access::Read,
         source: Source::Value(v),
-        dims: g
-            .value(v)
-            .ty
-            .shape
-            .static_dims()
-            .map(|d| d.into_iter().map(|x| x as u64).collect())
-            .unwrap_or_default(),
+        dims: crate::place::value_dims(g, v),
         dtype: precs.storage(g, v),
         slicing,
     };

@@ -28,21 +28,36 @@ pub fn is_alias(op: &Op) -> bool {
 }
 
 /// Output shape of a node as u64 dims (canonical graphs are static).
-pub fn out_dims(g: &Graph, n: NodeId) -> Vec<u64> {
-    let node = g.node(n);
-    node.outputs
-        .first()
-        .and_then(|&v| g.value(v).ty.shape.static_dims())
+/// Static dims of `v`; a scalar (rank 0) is planned as a one-element `[1]`
+/// tensor so that every layer has at least one axis to tile.
+pub fn value_dims(g: &Graph, v: gapc_ir::ValueId) -> Vec<u64> {
+    let d: Vec<u64> = g
+        .value(v)
+        .ty
+        .shape
+        .static_dims()
         .map(|d| d.into_iter().map(|x| x as u64).collect())
-        .unwrap_or_default()
+        .unwrap_or_default();
+    if d.is_empty() {
+        vec![1]
+    } else {
+        d
+    }
+}
+
+pub fn out_dims(g: &Graph, n: NodeId) -> Vec<u64> {
+    g.node(n)
+        .outputs
+        .first()
+        .map(|&v| value_dims(g, v))
+        .unwrap_or_else(|| vec![1])
 }
 
 pub fn in_dims(g: &Graph, n: NodeId, i: usize) -> Vec<u64> {
     g.node(n)
         .input(i)
-        .and_then(|v| g.value(v).ty.shape.static_dims())
-        .map(|d| d.into_iter().map(|x| x as u64).collect())
-        .unwrap_or_default()
+        .map(|v| value_dims(g, v))
+        .unwrap_or_else(|| vec![1])
 }
 
 /// The NE16 mode a conv could use, or why none fits.
