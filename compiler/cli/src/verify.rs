@@ -108,6 +108,16 @@ pub fn verify_all(
     inputs: &[(String, Tensor)],
     sanitize: bool,
 ) -> Result<Verified> {
+    // Every graph output must be a Program output, or nothing checks it.
+    for &o in &qg.graph.outputs {
+        if !p.outputs.iter().any(|io| io.value == o) {
+            bail!(
+                "graph output '{}' has no buffer in the program (it is an input, a constant or \
+                 a view of one), so the emitted code does not produce it",
+                qg.graph.value(o).name
+            );
+        }
+    }
     let expected = reference_outputs(p, qg, inputs)?;
     let raw_inputs = raw_inputs(p, inputs)?;
     let dir = tempdir()?;
