@@ -51,11 +51,16 @@ fn thirdparty_cnns_verify_bit_exact() {
         "models/thirdparty/tf2onnx_mlp/model.onnx",
         "models/thirdparty/torch_resnetish_ts/model.onnx",
         "models/thirdparty/torch_resnetish_ts_unfolded/model.onnx",
+        // ReLU6 as int8 Clip, depthwise convs.
+        "models/thirdparty/torch_mobilenetv2ish_ts/model.onnx",
+        // dynamo exports: global average pool as ReduceMean over trailing axes.
+        "models/thirdparty/torch_resnetish_dynamo/model.onnx",
+        "models/thirdparty/torch_mobilenetv2ish_dynamo/model.onnx",
     ] {
         let s = compile_verify(m, &["--calib", "random:2"]);
         let line = verified_line(&s);
         assert!(
-            line.contains("main_host, main_host_sanitize"),
+            line.contains("main_host, main_host_sanitize, rust crate"),
             "{m}: {line}"
         );
     }

@@ -1041,6 +1041,49 @@ fn map(
             let n: u64 = y.shape.iter().product();
             let elem = y.dtype.size_bytes() as u64;
             match num.node(k.node)? {
+                // Mean of rows: an average pool with a 1×n window over [rows][n][1].
+                NodeQuant::Mean {
+                    zp_in,
+                    n: len,
+                    requant,
+                } => {
+                    let x = need(OperandRole::Input(0))?;
+                    let len = u64::from(*len);
+                    let total: u64 = x.shape.iter().product();
+                    if len == 0
+                        || total % len != 0
+                        || total / len != n
+                        || !contiguous(x.shape, x.strides, elem)
+                        || !contiguous(y.shape, y.strides, elem)
+                    {
+                        return Err("mean tile does not hold whole contiguous rows".into());
+                    }
+                    c.call = "fork";
+                    c.args_type = "gapc_pool_i8_args_t";
+                    c.entry = "gapc_pool_i8";
+                    c.tables.push(RequantTable {
+                        name: "gapc_rq".into(),
+                        rows: vec![RequantRow::of(requant)],
+                    });
+                    c.fields = vec![
+                        ptr("in", "const int8_t", x.level, x.offset),
+                        ptr("out", "int8_t", y.level, y.offset),
+                        int("in_h", n),
+                        int("in_w", len),
+                        int("c", 1),
+                        int("out_h", n),
+                        int("out_w", 1),
+                        int("k_h", 1),
+                        int("k_w", len),
+                        int("stride_h", 1),
+                        int("stride_w", 1),
+                        int("pad_top", 0),
+                        int("pad_left", 0),
+                        sym("kind", "GAPC_POOL_AVG"),
+                        sint("zp_in", i64::from(*zp_in)),
+                        sym("rq", "gapc_rq"),
+                    ];
+                }
                 NodeQuant::Clip { lo, hi } => {
                     let x = need(OperandRole::Input(0))?;
                     if !contiguous(x.shape, x.strides, elem)

@@ -109,9 +109,42 @@ pub fn parse_policy_toml(text: &str, origin: &str) -> Result<Vec<Override>, Quan
 pub use gapc_program::glob_match;
 
 /// Can the int8 reference executor (and the int8 kernels) run this op?
+/// A ReduceMean over the trailing axes (constant axes): `(rows, n)` with
+/// `n` the reduced elements per row. As int8 it is an average pool of rows.
+pub fn trailing_mean(g: &Graph, n: NodeId) -> Option<(usize, usize)> {
+    let node = g.node(n);
+    let Op::Reduce(r) = &node.op else {
+        return None;
+    };
+    if r.op != gapc_ir::ReduceOp::Mean {
+        return None;
+    }
+    let d = g.value(node.input(0)?).ty.shape.static_dims()?;
+    let axes = g.const_data(node.input(1)?)?.data().to_i64_vec()?;
+    let rank = d.len() as i64;
+    let mut ax: Vec<i64> = axes
+        .iter()
+        .map(|&a| if a < 0 { a + rank } else { a })
+        .collect();
+    ax.sort_unstable();
+    ax.dedup();
+    let k = ax.len() as i64;
+    if k == 0
+        || ax
+            .iter()
+            .enumerate()
+            .any(|(i, &a)| a != rank - k + i as i64)
+    {
+        return None;
+    }
+    let split = (rank - k) as usize;
+    Some((d[..split].iter().product(), d[split..].iter().product()))
+}
+
 pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
     let node = g.node(n);
     match &node.op {
+        Op::Reduce(_) => trailing_mean(g, n).is_some(),
         Op::Conv(_) | Op::FullyConnected { .. } | Op::MatMul => true,
         Op::Binary(BinaryOp::Add) => true,
         Op::Binary(BinaryOp::Mul | BinaryOp::Div) => {
@@ -196,6 +229,8 @@ fn default_for(
         Op::Gemm(_) | Op::MatMul => Prec::Fp16,
         Op::BundleAdjust { .. } => Prec::Bf16,
         Op::PatchCorr { .. } => Prec::Fp16,
+        // Mean over trailing axes (dynamo's global average pool): int8 after int8.
+        Op::Reduce(_) if trailing_mean(g, n).is_some() => follow(g),
         Op::LayerNorm { .. }
         | Op::InstanceNorm { .. }
         | Op::BatchNorm { .. }

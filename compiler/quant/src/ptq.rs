@@ -126,6 +126,13 @@ pub enum NodeQuant {
         zp_in: i32,
         by_count: BTreeMap<u32, Requant>,
     },
+    /// Mean over the trailing `n` elements of every row (ReduceMean):
+    /// `requantize(Σ(q − zp_in), requant)`.
+    Mean {
+        zp_in: i32,
+        n: u32,
+        requant: Requant,
+    },
     /// Concat: each input rescaled to the output: `rescale(q, zp_in[i], requant[i])`.
     Concat {
         zp_in: Vec<i32>,
@@ -546,6 +553,31 @@ impl Builder<'_> {
                     Storage::Int8 {
                         scale: s,
                         zero_point: z,
+                    },
+                );
+            }
+            Op::Reduce(_) => {
+                let (_, count) = crate::policy::trailing_mean(&self.g, n).ok_or_else(|| {
+                    node_err(&self.g, n, "int8 Reduce is a mean over trailing axes only")
+                })?;
+                let (si, zi) = self.int8_of(x0);
+                let (so, zo) = self.act_params(out, n)?;
+                let count =
+                    u32::try_from(count).map_err(|_| node_err(&self.g, n, "too many elements"))?;
+                let m = avgpool_multiplier(si as f64 / so as f64, count, SCALE_BITS)
+                    .map_err(|e| node_err(&self.g, n, e.to_string()))?;
+                let requant = Requant::new_i8(m, zo, false)
+                    .map_err(|e| node_err(&self.g, n, e.to_string()))?;
+                self.nodes[n] = NodeQuant::Mean {
+                    zp_in: zi,
+                    n: count,
+                    requant,
+                };
+                self.set_output(
+                    out,
+                    Storage::Int8 {
+                        scale: so,
+                        zero_point: zo,
                     },
                 );
             }

@@ -292,6 +292,20 @@ fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<T
                 .collect();
             Ok(vec![tensor(out_dims(0), Data::I8(q))?])
         }
+        NodeQuant::Mean { zp_in, n, requant } => {
+            let x = i8s(req(ins, 0)?)?;
+            let n = (*n as usize).max(1);
+            let q: Vec<i8> = x
+                .chunks(n)
+                .map(|row| {
+                    let s = row
+                        .iter()
+                        .fold(0i32, |a, &v| a.wrapping_add(i32::from(v) - zp_in));
+                    requantize(s, requant) as i8
+                })
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
         NodeQuant::Clip { lo, hi } => {
             let x = i8s(req(ins, 0)?)?;
             let q: Vec<i8> = x
