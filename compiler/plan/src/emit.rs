@@ -138,7 +138,7 @@ pub fn plan(
     // Try with growing L2 reserves for staging/fragmentation.
     let mut reserve = budget.l2 / 8;
     let mut last_err = None;
-    for _ in 0..6 {
+    for _ in 0..12 {
         match attempt(
             g,
             t,
