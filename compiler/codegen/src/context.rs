@@ -39,6 +39,9 @@ pub struct Context {
     pub cluster_dma_ids: u32,
     pub l3_ids: u32,
     pub uses_l3: bool,
+    /// L3 bytes the host PMSIS must provide (`GAPC_L3_SIZE`): the program's
+    /// L3 extent plus the init margin, at least the runtime's 8 MB default.
+    pub host_l3_size: u64,
 }
 
 #[derive(Serialize)]
@@ -477,6 +480,11 @@ pub fn build(
         Vec::new()
     };
 
+    let host_l3_size = levels
+        .iter()
+        .find(|l| l.name == "L3")
+        .map_or(0, |l| l.bytes + 64)
+        .max(8 * 1024 * 1024);
     Ok(Context {
         net: opts.net_name.clone(),
         net_upper: opts.net_name.to_ascii_uppercase(),
@@ -507,5 +515,6 @@ pub fn build(
         cluster_dma_ids: CLUSTER_DMA_IDS,
         l3_ids: L3_TRANSFER_IDS,
         uses_l3,
+        host_l3_size,
     })
 }
