@@ -22,23 +22,7 @@ pub struct Verified {
 
 /// Little-endian bytes of a tensor in its own element type.
 pub fn tensor_bytes(t: &Tensor) -> Vec<u8> {
-    let mut o = Vec::new();
-    match t.data() {
-        Data::F32(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::F64(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::F16(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::BF16(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::I8(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::U8(x) => o.extend_from_slice(x),
-        Data::I16(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::U16(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::I32(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::U32(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::I64(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::U64(x) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        Data::Bool(x) => x.iter().for_each(|e| o.push(u8::from(*e))),
-    }
-    o
+    t.data().to_le_bytes()
 }
 
 /// The reference's value of every Program output, in its storage type.

@@ -330,6 +330,14 @@ fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
     true
 }
 
+/// Whether `x` and `y` are contiguous tiles of the same element count: what
+/// every elementwise runtime kernel (convert, relu, clip, copy, fp16 ops) takes.
+fn same_flat(x: &Op_, y: &Op_) -> bool {
+    x.shape.iter().product::<u64>() == y.shape.iter().product::<u64>()
+        && contiguous(x.shape, x.strides, x.dtype.size_bytes() as u64)
+        && contiguous(y.shape, y.strides, y.dtype.size_bytes() as u64)
+}
+
 /// `[1, h, w, c]` of an NHWC operand.
 fn hwc(o: &Op_) -> Option<(u64, u64, u64)> {
     match nhwc(o)? {
@@ -721,12 +729,7 @@ fn map(
         KernelKind::Convert => {
             let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
             let n: u64 = x.shape.iter().product();
-            let elem_x = x.dtype.size_bytes() as u64;
-            let elem_y = y.dtype.size_bytes() as u64;
-            if n != y.shape.iter().product::<u64>()
-                || !contiguous(x.shape, x.strides, elem_x)
-                || !contiguous(y.shape, y.strides, elem_y)
-            {
+            if !same_flat(&x, &y) {
                 return Err("conversion of a non-contiguous tile".into());
             }
             let conv = match numbers {
@@ -847,10 +850,7 @@ fn map(
                 _ => return Err("elementwise operands are not f16/bf16".into()),
             };
             let n: u64 = y.shape.iter().product();
-            if x.shape.iter().product::<u64>() != n
-                || !contiguous(x.shape, x.strides, 2)
-                || !contiguous(y.shape, y.strides, 2)
-            {
+            if !same_flat(&x, &y) {
                 return Err("elementwise tiles are not contiguous and equal in size".into());
             }
             c.call = "fork";
@@ -1086,10 +1086,7 @@ fn map(
                 }
                 NodeQuant::Clip { lo, hi } => {
                     let x = need(OperandRole::Input(0))?;
-                    if !contiguous(x.shape, x.strides, elem)
-                        || !contiguous(y.shape, y.strides, elem)
-                        || x.shape.iter().product::<u64>() != n
-                    {
+                    if !same_flat(&x, &y) {
                         return Err("clip of a non-contiguous tile".into());
                     }
                     c.call = "fork";
@@ -1105,10 +1102,7 @@ fn map(
                 }
                 NodeQuant::Relu { zero_point } => {
                     let x = need(OperandRole::Input(0))?;
-                    if !contiguous(x.shape, x.strides, elem)
-                        || !contiguous(y.shape, y.strides, elem)
-                        || x.shape.iter().product::<u64>() != n
-                    {
+                    if !same_flat(&x, &y) {
                         return Err("relu of a non-contiguous tile".into());
                     }
                     c.call = "fork";
@@ -1126,9 +1120,7 @@ fn map(
                 NodeQuant::Passthrough => {
                     let slot = num.passthrough_slot(k.node);
                     let x = need(OperandRole::Input(slot as u32))?;
-                    if !contiguous(x.shape, x.strides, elem)
-                        || !contiguous(y.shape, y.strides, elem)
-                    {
+                    if !same_flat(&x, &y) {
                         return Err("copy of a non-contiguous tile".into());
                     }
                     c.call = "fork";

@@ -121,38 +121,33 @@ fn constant_bytes(g: &Graph, v: Option<gapc_ir::ValueId>, dtype: DType) -> Resul
     tensor_bytes(t, dtype).map_err(|e| format!("value {v}: {e}"))
 }
 
-/// Little-endian bytes of `t` stored as `dtype`.
+/// Little-endian bytes of `t` stored as `dtype`: its own type as it is,
+/// f32 rounded to f16/bf16 (RNE), 64-bit indices narrowed to int32.
 fn tensor_bytes(t: &Tensor, dtype: DType) -> Result<Vec<u8>, String> {
-    let mut o = Vec::new();
     match (t.data(), dtype) {
-        (Data::F32(x), DType::F32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        (Data::F32(x), DType::F16) => x
+        (d, dt) if d.dtype() == dt => Ok(d.to_le_bytes()),
+        (Data::F32(x), DType::F16) => Ok(x
             .iter()
-            .for_each(|e| o.extend(half::f16::from_f32(*e).to_le_bytes())),
-        (Data::F32(x), DType::BF16) => x
+            .flat_map(|e| half::f16::from_f32(*e).to_le_bytes())
+            .collect()),
+        (Data::F32(x), DType::BF16) => Ok(x
             .iter()
-            .for_each(|e| o.extend(half::bf16::from_f32(*e).to_le_bytes())),
-        (Data::F16(x), DType::F16) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        (Data::BF16(x), DType::BF16) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        (Data::I8(x), DType::I8) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
-        (Data::U8(x), DType::U8) => o.extend_from_slice(x),
-        (Data::I32(x), DType::I32) => x.iter().for_each(|e| o.extend(e.to_le_bytes())),
+            .flat_map(|e| half::bf16::from_f32(*e).to_le_bytes())
+            .collect()),
         (Data::I64(x), DType::I32) => {
+            let mut o = Vec::with_capacity(4 * x.len());
             for e in x {
                 let n =
                     i32::try_from(*e).map_err(|_| format!("{e} does not fit the int32 storage"))?;
                 o.extend(n.to_le_bytes());
             }
+            Ok(o)
         }
-        (d, dt) => {
-            return Err(format!(
-                "it holds {} data and the buffer stores {dt}: a quantized form the \
-                 quantizer supplies",
-                data_name(d)
-            ))
-        }
+        (d, dt) => Err(format!(
+            "it holds {} data and the buffer stores {dt}: a quantized form the quantizer supplies",
+            data_name(d)
+        )),
     }
-    Ok(o)
 }
 
 fn data_name(d: &Data) -> &'static str {

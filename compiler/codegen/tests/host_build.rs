@@ -5,7 +5,7 @@
 
 use gapc_codegen::{emit_c, CodegenError, EmitOptions, UnknownWeights, WeightsMode};
 use gapc_ir::Graph;
-use gapc_program::{job_line, EntityRef, Job, Program};
+use gapc_program::{EntityRef, Job, Program};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -66,35 +66,6 @@ fn tool(name: &str) {
         ok,
         "this test needs `{name}` on PATH to build the emitted C (install gcc and make)"
     );
-}
-
-/// What the host run logs for each job: `job <i> <kind>` from network.c,
-/// then the runtime's own line for transfers, waits, NE16 waits, barriers.
-fn expected_log(p: &Program) -> (Vec<String>, Vec<String>) {
-    let mut jobs = Vec::new();
-    let mut runtime = Vec::new();
-    for (id, j) in p.jobs.iter() {
-        let line = job_line(p, j);
-        let kind = line.split(' ').next().unwrap().to_string();
-        jobs.push(format!("job {} {kind}", id.index()));
-        match j {
-            // "dma cldma t0 in b0:L2@0x360 -> ..." -> "dma cldma in L2@0x360 -> ..."
-            Job::Dma(_) => runtime.push(
-                line.split(' ')
-                    .filter(|w| !(w.starts_with('t') && w[1..].parse::<u32>().is_ok()))
-                    .map(|w| match w.split_once(':') {
-                        Some((b, rest)) if b.starts_with('b') => rest,
-                        _ => w,
-                    })
-                    .collect::<Vec<_>>()
-                    .join(" "),
-            ),
-            Job::DmaWait { .. } => runtime.push(line.rsplit_once(' ').unwrap().0.to_string()),
-            Job::Ne16Wait { .. } | Job::Barrier => runtime.push(line),
-            Job::Kernel(_) => {}
-        }
-    }
-    (jobs, runtime)
 }
 
 struct Run {
@@ -161,41 +132,12 @@ fn build_and_run(name: &str, p: &Program, g: &Graph, mode: WeightsMode) -> Run {
     }
 }
 
-/// Checks the log against the Program's first `jobs` jobs.
+/// Checks the log against the Program's first `jobs` jobs (library check,
+/// the same `--verify` uses).
 fn check_log(name: &str, p: &Program, log: &str, jobs: usize) {
-    let (mut want_jobs, mut want_rt) = expected_log(p);
-    want_jobs.truncate(jobs);
-    let rt_kinds = p
-        .jobs
-        .values()
-        .take(jobs)
-        .filter(|j| !matches!(j, Job::Kernel(_)))
-        .count();
-    want_rt.truncate(rt_kinds);
-    let got_jobs: Vec<&str> = log.lines().filter(|l| l.starts_with("job ")).collect();
-    assert_eq!(
-        got_jobs, want_jobs,
-        "{name}: job sequence differs from the Program"
-    );
-    // Runtime lines: drop the host transfer numbers (" #k"), which the Program does not have.
-    let got_rt: Vec<String> = log
-        .lines()
-        .filter(|l| {
-            ["dma ", "wait ", "ne16-wait ", "barrier"]
-                .iter()
-                .any(|k| l.starts_with(k))
-        })
-        .map(|l| {
-            l.split(' ')
-                .filter(|w| !w.starts_with('#'))
-                .collect::<Vec<_>>()
-                .join(" ")
-        })
-        .collect();
-    assert_eq!(
-        got_rt, want_rt,
-        "{name}: transfers/waits differ from the Program"
-    );
+    if let Err(e) = gapc_codegen::joblog::check(p, log, jobs) {
+        panic!("{name}: the job log differs from the Program: {e}");
+    }
 }
 
 #[test]

@@ -111,6 +111,20 @@ impl Data {
         ))
     }
 
+    /// The elements as little-endian bytes in their own type (bool as one
+    /// byte 0/1): what a device buffer of this type holds.
+    pub fn to_le_bytes(&self) -> Vec<u8> {
+        macro_rules! le {
+            ($($v:ident),*) => {
+                match self {
+                    Data::Bool(v) => v.iter().map(|&b| u8::from(b)).collect(),
+                    $(Data::$v(v) => v.iter().flat_map(|e| e.to_le_bytes()).collect(),)*
+                }
+            };
+        }
+        le!(F32, F64, F16, BF16, I8, U8, I16, U16, I32, U32, I64, U64)
+    }
+
     /// A zero-filled buffer of `len` elements of `dtype`.
     pub fn zeros(dtype: DType, len: usize) -> Data {
         match dtype {
