@@ -34,7 +34,7 @@ fn reference_outputs(
     let want: Vec<ValueId> = p.outputs.iter().map(|o| o.value).collect();
     let mut got: BTreeMap<ValueId, Tensor> = BTreeMap::new();
     let g = &qg.graph;
-    gapc_quant::run_reference(qg, inputs, &mut |n, outs| {
+    let graph_outputs = gapc_quant::run_reference(qg, inputs, &mut |n, outs| {
         for (o, t) in g.node(n).outputs.iter().zip(outs) {
             if want.contains(o) {
                 got.insert(*o, t.clone());
@@ -45,7 +45,15 @@ fn reference_outputs(
     want.iter()
         .zip(&p.outputs)
         .map(|(v, io)| {
-            got.remove(v).with_context(|| {
+            // Outputs no node computes (inputs, constants) are among the
+            // graph outputs the reference returns.
+            let direct = || {
+                graph_outputs
+                    .iter()
+                    .find(|(name, _)| *name == io.name)
+                    .map(|(_, t)| t.clone())
+            };
+            got.remove(v).or_else(direct).with_context(|| {
                 format!(
                     "output '{}' is not computed by a node of the quantized graph",
                     io.name
@@ -167,28 +175,29 @@ fn raw_inputs(p: &Program, inputs: &[(String, Tensor)]) -> Result<Vec<Vec<u8>>> 
             .iter()
             .find(|(n, _)| *n == io.name)
             .with_context(|| format!("no verification input for '{}'", io.name))?;
-        if let (Data::I64(x), gapc_ir::DType::I32) = (t.data(), io.dtype) {
-            let mut b = Vec::with_capacity(x.len() * 4);
-            for &v in x {
-                let n = i32::try_from(v).with_context(|| {
-                    format!("input '{}': index {v} does not fit int32", io.name)
-                })?;
-                b.extend(n.to_le_bytes());
-            }
-            raw.push(b);
-            continue;
-        }
-        if t.dtype() != io.dtype {
-            bail!(
-                "input '{}' is {} but the program reads {}",
-                io.name,
-                t.dtype(),
-                io.dtype
-            );
-        }
-        raw.push(tensor_bytes(t));
+        raw.push(storage_bytes(t, io.dtype).with_context(|| format!("input '{}'", io.name))?);
     }
     Ok(raw)
+}
+
+/// `t`'s bytes in the program's storage type: the same type, 64-bit
+/// integers narrowed to the int32 the planner stores them in, or booleans
+/// as bytes.
+fn storage_bytes(t: &Tensor, storage: gapc_ir::DType) -> Result<Vec<u8>> {
+    if let (Data::I64(x), gapc_ir::DType::I32) = (t.data(), storage) {
+        let mut b = Vec::with_capacity(x.len() * 4);
+        for &v in x {
+            let n = i32::try_from(v).with_context(|| format!("{v} does not fit int32"))?;
+            b.extend(n.to_le_bytes());
+        }
+        return Ok(b);
+    }
+    // Booleans are stored one byte each, 0 or 1.
+    let bool_as_u8 = t.dtype() == gapc_ir::DType::Bool && storage == gapc_ir::DType::U8;
+    if t.dtype() != storage && !bool_as_u8 {
+        bail!("it is {} but the program stores {storage}", t.dtype());
+    }
+    Ok(tensor_bytes(t))
 }
 
 /// One run's outputs against the reference's, byte for byte.
@@ -200,15 +209,8 @@ fn compare(
 ) -> Result<Vec<(String, usize)>> {
     let mut checked = Vec::new();
     for ((io, want), got) in p.outputs.iter().zip(expected).zip(got) {
-        if want.dtype() != io.dtype {
-            bail!(
-                "output '{}': the reference stores it as {}, the program as {}",
-                io.name,
-                want.dtype(),
-                io.dtype
-            );
-        }
-        let want = tensor_bytes(want);
+        let want = storage_bytes(want, io.dtype)
+            .with_context(|| format!("output '{}' of the quantized reference", io.name))?;
         if want.len() != got.len() {
             bail!(
                 "{what}: output '{}' has {} bytes, the reference {}",

@@ -288,6 +288,7 @@ pub fn build(
     let mut missing: BTreeMap<String, &'static str> = BTreeMap::new();
     let mut max_channels = 1;
     let mut uses_l3 = false;
+    let mut uses_cluster_dma = false;
     // Shifted NE16 input regions and the slots still reading each.
     let mut shifted: Vec<(Region, Vec<u32>)> = Vec::new();
     for (id, job) in p.jobs.iter() {
@@ -364,6 +365,7 @@ pub fn build(
                         level_name(ext.0)
                     )));
                 }
+                uses_cluster_dma |= d.engine != DmaEngine::L3Dma;
                 if d.engine == DmaEngine::L3Dma {
                     uses_l3 = true;
                     l3_last_write.insert(d.transfer.0, d.direction == Direction::Out);
@@ -512,7 +514,8 @@ pub fn build(
             .collect(),
         max_channels,
         max_rank: MAX_OPERAND_RANK,
-        cluster_dma_ids: CLUSTER_DMA_IDS,
+        // No command array when nothing uses it (-Werror=unused-variable).
+        cluster_dma_ids: if uses_cluster_dma { CLUSTER_DMA_IDS } else { 0 },
         l3_ids: L3_TRANSFER_IDS,
         uses_l3,
         host_l3_size,

@@ -112,6 +112,9 @@ pub fn run(
     }
     args.extend(outs.iter().cloned());
     let log = dir.join("jobs.log");
+    // A program without jobs logs nothing and never opens the file: start
+    // from an empty log rather than a missing (or stale) one.
+    std::fs::write(&log, b"").map_err(|e| io(&log, e))?;
     let r = Command::new(exe)
         .args(&args)
         .env("GAPC_JOB_LOG", &log)

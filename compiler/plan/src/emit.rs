@@ -129,10 +129,27 @@ pub fn plan(
         }
     }
     for &v in &g.outputs {
-        if let Some(e) = homes.get_mut(&HomeKey::Value(rootv(v))) {
+        let r = rootv(v);
+        if let Some(e) = homes.get_mut(&HomeKey::Value(r)) {
+            if e.3 != BufferKind::Weights {
+                e.3 = BufferKind::Io;
+            }
             e.2 = nl - 1;
-            e.3 = BufferKind::Io;
+            continue;
         }
+        // An output no layer touches (an input, a constant, or a view of
+        // one, e.g. a model that is only a Reshape): give its root storage
+        // so that the Program binds the output and the back end fills it.
+        let storage = precs.storage(g, r);
+        let bytes = g.value(r).ty.size_bytes().unwrap_or(0) as u64
+            / g.value(r).ty.dtype.size_bytes().max(1) as u64
+            * storage.size_bytes() as u64;
+        let kind = if g.const_data(r).is_some() {
+            BufferKind::Weights
+        } else {
+            BufferKind::Io
+        };
+        homes.insert(HomeKey::Value(r), (up(bytes), 0, nl - 1, kind, storage));
     }
 
     // Try with growing L2 reserves for staging/fragmentation.
@@ -385,6 +402,19 @@ fn candidates(n: u64, align: u64) -> Vec<u64> {
 }
 
 impl<'a> Emitter<'a> {
+    /// The value whose storage `v` shares: up through view nodes (the
+    /// planner's alias roots).
+    fn home_root(&self, mut v: ValueId) -> ValueId {
+        while let Some(n) = self.g.value(v).producer() {
+            let node = self.g.node(n);
+            match node.input(0) {
+                Some(i) if is_alias(&node.op) => v = i,
+                _ => break,
+            }
+        }
+        v
+    }
+
     fn next_job(&self) -> JobId {
         JobId::new(self.jobs.len())
     }
@@ -1461,7 +1491,15 @@ impl<'a> Emitter<'a> {
             .g
             .outputs
             .iter()
-            .filter_map(|&v| bind(v, &self.home_buf, self.g))
+            .filter_map(|&v| {
+                // A view's output is its root's bytes under the view's shape.
+                let root = self.home_root(v);
+                let mut io = bind(root, &self.home_buf, self.g)?;
+                io.name = self.g.value(v).name.clone();
+                io.value = v;
+                io.shape = place::value_dims(self.g, v);
+                Some(io)
+            })
             .collect();
         Ok(Program {
             name: self.g.name.clone(),

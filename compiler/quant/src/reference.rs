@@ -65,7 +65,7 @@ pub fn run_reference(
             last_use[v.index()] = i;
         }
     }
-    for &n in g.order() {
+    for (i, &n) in g.order().iter().enumerate() {
         let node = g.node(n);
         let mut ins: Vec<Option<&Tensor>> = Vec::with_capacity(node.inputs.len());
         for inp in &node.inputs {
@@ -90,7 +90,6 @@ pub fn run_reference(
         for (&o, t) in node.outputs.iter().zip(outs) {
             env[o.index()] = Some(t);
         }
-        let i = g.order().iter().position(|&m| m == n).unwrap_or(0);
         for v in node.inputs.iter().flatten() {
             if last_use[v.index()] == i && !g.outputs.contains(v) && !g.inputs.contains(v) {
                 env[v.index()] = None;
@@ -100,8 +99,10 @@ pub fn run_reference(
     g.outputs
         .iter()
         .map(|&o| {
+            // A constant output (e.g. a folded Shape) is its data.
             env[o.index()]
                 .clone()
+                .or_else(|| g.const_data(o).cloned())
                 .map(|t| (g.value(o).name.clone(), t))
                 .ok_or_else(|| {
                     QuantError::Input(format!("output '{}' was not computed", g.value(o).name))

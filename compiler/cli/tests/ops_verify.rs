@@ -1,0 +1,102 @@
+//! `gapc compile --verify` on one-op models (models/ops/cases): one case per
+//! op family that verifies bit-exact today, so a regression in any kernel
+//! mapping, view binding or output path shows here in seconds rather than
+//! in the long TinyDEVO runs. The whole sweep (186 cases, with each case's
+//! own inputs as calibration) is `models/ops/verify_sweep.py`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Float-input cases only: `--calib random:2` cannot invent index data.
+const CASES: &[&str] = &[
+    // arithmetic, activations
+    "add_same_shape",
+    "mul_scalar",
+    "div_scalar",
+    "relu",
+    "clip_relu6",
+    "clip_only_min",
+    "sigmoid",
+    "tanh",
+    "exp",
+    // convolutions and pools
+    "conv_3x3_pad1_bias",
+    "conv_1x1",
+    "conv_7x7_stride2_pad3",
+    "conv_depthwise_mult2_stride2",
+    "conv_group2",
+    "conv_dilation2",
+    "conv_pads_asymmetric",
+    "maxpool_3x3_s2_pad1",
+    "maxpool_ceil_mode",
+    "avgpool_pads_exclude_pad",
+    "avgpool_pads_include_pad",
+    "globalavgpool",
+    "reducemean_attr_op11",
+    // fp16 norms and softmax
+    "layernorm_axis_last",
+    "softmax_op13_default",
+    // data movement
+    "transpose_nchw_to_nhwc",
+    "expand_broadcast",
+    "gemm_alpha_beta_scalar_c",
+    // outputs that are views of inputs, inputs themselves, or constants
+    "flatten_axis1",
+    "reshape_minus1",
+    "squeeze_attr_op11",
+    "unsqueeze_scalar",
+    "identity",
+    "dropout_op13_plain",
+    "graph_output_is_input_passthrough",
+    "shape_plain",
+    "dim_param_named_batch",
+];
+
+#[test]
+fn one_op_models_verify_bit_exact() {
+    let manifest: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(repo().join("models/ops/manifest.json")).expect("models/ops/manifest.json"),
+    )
+    .expect("manifest is JSON");
+    let entries = manifest.as_array().expect("manifest is a list");
+    let mut failed = Vec::new();
+    for &case in CASES {
+        let e = entries
+            .iter()
+            .find(|e| e["case"] == case)
+            .unwrap_or_else(|| panic!("no case '{case}' in models/ops/manifest.json"));
+        let model = repo()
+            .join("models/ops")
+            .join(e["model"].as_str().expect("model path"));
+        let out = tempfile::tempdir().unwrap();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_gapc"));
+        cmd.arg("compile")
+            .arg(&model)
+            .arg("-o")
+            .arg(out.path())
+            .args(["--emit", "c", "--calib", "random:2", "--verify"]);
+        for (k, v) in e["dims"].as_object().expect("dims") {
+            cmd.arg("--dim").arg(format!("{k}={v}"));
+        }
+        let r = cmd.output().unwrap();
+        let stdout = String::from_utf8_lossy(&r.stdout);
+        if !r.status.success() || !stdout.lines().any(|l| l.starts_with("verified: ")) {
+            failed.push(format!(
+                "{case}: {}{}",
+                stdout.lines().last().unwrap_or(""),
+                String::from_utf8_lossy(&r.stderr)
+            ));
+        }
+    }
+    assert!(
+        failed.is_empty(),
+        "{} of {} one-op models do not verify:\n{}",
+        failed.len(),
+        CASES.len(),
+        failed.join("\n")
+    );
+}
