@@ -304,6 +304,25 @@ typedef struct {
 } gapc_convert_args_t;
 void gapc_convert(void *args);
 
+/* ai.gapc PatchCorr in fp16 (docs/numerics.md "PatchCorr", the contract of
+ * gapc-numerics' patchcorr.rs): for each edge e of the tile and patch pixel
+ * p, the (2r+2)^2 dot products of gmap[kk[e]][:, p] with fmap[jj[e]] at the
+ * integer taps around floor(coords) (f32, channels ascending, 0 outside the
+ * map), blended bilinearly in f32 and rounded once to f16:
+ * y[e][dy][dx][p]. Splits edges; an index out of range writes zeros for its
+ * edge and sets *bad_index (if not NULL). radius <= GAPC_PATCHCORR_MAX_RADIUS. */
+#define GAPC_PATCHCORR_MAX_RADIUS 7
+typedef struct {
+    const gapc_f16_t *gmap;  /* [patches][channels][3][3] */
+    const gapc_f16_t *fmap;  /* [frames][channels][height][width] */
+    const float *coords;     /* [edges][2][3][3]: x then y */
+    const int32_t *kk, *jj;  /* [edges] */
+    gapc_f16_t *y;           /* [edges][2r+1][2r+1][3][3] */
+    uint32_t edges, patches, frames, channels, height, width, radius;
+    int *bad_index;
+} gapc_patchcorr_f16_args_t;
+void gapc_patchcorr_f16(void *args); /* splits edges */
+
 #ifdef __cplusplus
 }
 #endif

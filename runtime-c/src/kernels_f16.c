@@ -221,3 +221,87 @@ void gapc_convert(void *args)
         }
     }
 }
+
+/* floor of a coordinate clamped to +-2^20 (NaN -> -2^20) and its exact
+ * fractional part (patchcorr.rs coord_floor). */
+static int32_t patchcorr_floor(float c, float *frac)
+{
+    const float lim = 1048576.0f;
+    if (c != c || c < -lim) {
+        c = -lim;
+    } else if (c > lim) {
+        c = lim;
+    }
+    int32_t t = (int32_t)c;
+    if ((float)t > c) {
+        t -= 1;
+    }
+    *frac = c - (float)t;
+    return t;
+}
+
+/* row[a] = dot(gmap column, fmap[.., yy, x0 + a - r]) for a < taps (0 outside). */
+static void patchcorr_row(const gapc_patchcorr_f16_args_t *a, const gapc_f16_t *g, const gapc_f16_t *f,
+                          int64_t yy, int64_t x0, uint32_t taps, float *row)
+{
+    size_t plane = (size_t)a->height * a->width;
+    for (uint32_t t = 0; t < taps; t++) {
+        int64_t xx = x0 + (int64_t)t - (int64_t)a->radius;
+        float acc = 0.0f;
+        if (yy >= 0 && yy < (int64_t)a->height && xx >= 0 && xx < (int64_t)a->width) {
+            const gapc_f16_t *fp = f + (size_t)yy * a->width + (size_t)xx;
+            for (uint32_t ch = 0; ch < a->channels; ch++) {
+                acc = acc + gapc_f16_to_f32(g[(size_t)ch * 9]) * gapc_f16_to_f32(fp[(size_t)ch * plane]);
+            }
+        }
+        row[t] = acc;
+    }
+}
+
+void gapc_patchcorr_f16(void *args)
+{
+    const gapc_patchcorr_f16_args_t *a = (const gapc_patchcorr_f16_args_t *)args;
+    if (a->radius > GAPC_PATCHCORR_MAX_RADIUS) {
+        if (a->bad_index) {
+            *a->bad_index = 1;
+        }
+        return;
+    }
+    uint32_t n = 2 * a->radius + 1, taps = n + 1;
+    size_t per_edge = (size_t)n * n * 9;
+    uint32_t e0, e1;
+    gapc_core_split(a->edges, &e0, &e1);
+    for (uint32_t e = e0; e < e1; e++) {
+        gapc_f16_t *ye = a->y + (size_t)e * per_edge;
+        int32_t k = a->kk[e], j = a->jj[e];
+        if (k < 0 || (uint32_t)k >= a->patches || j < 0 || (uint32_t)j >= a->frames) {
+            memset(ye, 0, per_edge * sizeof(gapc_f16_t));
+            if (a->bad_index) {
+                *a->bad_index = 1;
+            }
+            continue;
+        }
+        const gapc_f16_t *f = a->fmap + (size_t)j * a->channels * a->height * a->width;
+        for (uint32_t p = 0; p < 9; p++) {
+            const gapc_f16_t *g = a->gmap + (size_t)k * a->channels * 9 + p;
+            float ax, ay;
+            int64_t x0 = patchcorr_floor(a->coords[(size_t)e * 18 + p], &ax);
+            int64_t y0 = patchcorr_floor(a->coords[(size_t)e * 18 + 9 + p], &ay);
+            float w00 = (1.0f - ay) * (1.0f - ax);
+            float w01 = (1.0f - ay) * ax;
+            float w10 = ay * (1.0f - ax);
+            float w11 = ay * ax;
+            float top[2 * GAPC_PATCHCORR_MAX_RADIUS + 2], bot[2 * GAPC_PATCHCORR_MAX_RADIUS + 2];
+            int64_t r = (int64_t)a->radius;
+            patchcorr_row(a, g, f, y0 - r, x0, taps, top);
+            for (uint32_t dy = 0; dy < n; dy++) {
+                patchcorr_row(a, g, f, y0 + (int64_t)dy + 1 - r, x0, taps, bot);
+                for (uint32_t dx = 0; dx < n; dx++) {
+                    float v = w00 * top[dx] + w01 * top[dx + 1] + w10 * bot[dx] + w11 * bot[dx + 1];
+                    ye[((size_t)dy * n + dx) * 9 + p] = gapc_f16_from_f32(v);
+                }
+                memcpy(top, bot, sizeof(float) * taps);
+            }
+        }
+    }
+}

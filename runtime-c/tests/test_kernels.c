@@ -469,6 +469,71 @@ TEST(tile_pipeline_through_dma_logs_jobs)
     gapc_host_log_capture(0);
 }
 
+/* PatchCorr: the hand case of patchcorr.rs (1 channel, f = 1, g = 2: an
+ * output is 2 x the weight of its inside taps), then a random case against
+ * a direct evaluation of the full (2r+2)^2 map, on every core count. */
+TEST(patchcorr_hand_and_direct)
+{
+    gapc_f16_t g1[9], f1[16], y1[9 * 9];
+    float c1[18];
+    for (int i = 0; i < 9; i++) { g1[i] = h(2); c1[i] = 0.5f; c1[9 + i] = 0.25f; }
+    for (int i = 0; i < 16; i++) f1[i] = h(1);
+    int32_t k0 = 0, j0 = 0;
+    gapc_patchcorr_f16_args_t a1 = {g1, f1, c1, &k0, &j0, y1, 1, 1, 1, 1, 4, 4, 1, NULL};
+    pi_cl_team_fork(8, gapc_patchcorr_f16, &a1);
+    CHECK_EQ_INT(y1[(1 * 3 + 0) * 9], h(1));
+    CHECK_EQ_INT(y1[(1 * 3 + 1) * 9], h(2));
+    CHECK_EQ_INT(y1[(0 * 3 + 1) * 9], h(0.5f));
+    CHECK_EQ_INT(y1[(0 * 3 + 0) * 9], h(0.25f));
+
+    enum { PC_P = 3, PC_F = 2, PC_C = 5, PC_H = 6, PC_W = 7, PC_E = 5, PC_R = 3, PC_N = 7, PC_T = 8 };
+    static gapc_f16_t g[PC_P * PC_C * 9], f[PC_F * PC_C * PC_H * PC_W], y[PC_E * PC_N * PC_N * 9], y_ref[PC_E * PC_N * PC_N * 9];
+    static float co[PC_E * 18];
+    int32_t kk[PC_E] = {0, 2, 1, 1, 7}, jj[PC_E] = {1, 0, 1, 0, 0};
+    for (int i = 0; i < PC_P * PC_C * 9; i++) g[i] = h((float)lcg_range(-100, 100) / 37.0f);
+    for (int i = 0; i < PC_F * PC_C * PC_H * PC_W; i++) f[i] = h((float)lcg_range(-100, 100) / 29.0f);
+    for (int i = 0; i < PC_E * 18; i++) co[i] = (float)lcg_range(-300, 900) / 97.0f;
+    co[3] = -0.0f;
+    memset(y_ref, 0, sizeof y_ref);
+    for (int e = 0; e < PC_E - 1; e++) {
+        for (int p = 0; p < 9; p++) {
+            float x = co[e * 18 + p], yv = co[e * 18 + 9 + p];
+            float xf = (float)(int)x, yf = (float)(int)yv;
+            if (xf > x) xf -= 1.0f;
+            if (yf > yv) yf -= 1.0f;
+            float ax = x - xf, ay = yv - yf, raw[PC_T][PC_T];
+            for (int b = 0; b < PC_T; b++) {
+                for (int t = 0; t < PC_T; t++) {
+                    int yy = (int)yf + b - PC_R, xx = (int)xf + t - PC_R;
+                    float acc = 0.0f;
+                    if (yy >= 0 && yy < PC_H && xx >= 0 && xx < PC_W) {
+                        for (int c = 0; c < PC_C; c++) {
+                            acc = acc + gapc_f16_to_f32(g[(kk[e] * PC_C + c) * 9 + p]) *
+                                            gapc_f16_to_f32(f[((jj[e] * PC_C + c) * PC_H + yy) * PC_W + xx]);
+                        }
+                    }
+                    raw[b][t] = acc;
+                }
+            }
+            for (int dy = 0; dy < PC_N; dy++) {
+                for (int dx = 0; dx < PC_N; dx++) {
+                    float v = (1.0f - ay) * (1.0f - ax) * raw[dy][dx] + (1.0f - ay) * ax * raw[dy][dx + 1] +
+                              ay * (1.0f - ax) * raw[dy + 1][dx] + ay * ax * raw[dy + 1][dx + 1];
+                    y_ref[((e * PC_N + dy) * PC_N + dx) * 9 + p] = gapc_f16_from_f32(v);
+                }
+            }
+        }
+    }
+    for (int c = 0; c < N_COUNTS; c++) {
+        int bad = 0;
+        memset(y, 0x55, sizeof y);
+        gapc_patchcorr_f16_args_t a = {g, f, co, kk, jj, y, PC_E, PC_P, PC_F, PC_C, PC_H, PC_W, PC_R, &bad};
+        run_on(CORE_COUNTS[c], gapc_patchcorr_f16, &a);
+        CHECK(memcmp(y, y_ref, sizeof y) == 0);
+        CHECK_EQ_INT(bad, 1); /* kk[4] = 7 >= PC_P: that edge is zeros */
+    }
+}
+
 int main(void)
 {
     RUN(conv3x3_on_4x4_hand_computed);
@@ -483,6 +548,7 @@ int main(void)
     RUN(layernorm_and_softmax_kernels_match_numerics);
     RUN(fc_f16_matches_linear);
     RUN(gather_and_scatter_rows);
+    RUN(patchcorr_hand_and_direct);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

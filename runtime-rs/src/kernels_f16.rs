@@ -7,10 +7,10 @@ use crate::check;
 use crate::error::Error;
 use crate::le::Le;
 use crate::numerics::{
-    add_bf16, add_f16, div_bf16, div_f16, exp_bf16, exp_f16, f16_to_f32, layernorm_apply,
-    layernorm_stats, linear_f16, mul_bf16, mul_f16, recip_bf16, recip_f16, rsqrt_bf16, rsqrt_f16,
-    sigmoid_bf16, sigmoid_f16, softmax_apply, softmax_stats, sub_bf16, sub_f16, tanh_bf16,
-    tanh_f16, Bf16, F16,
+    add_bf16, add_f16, div_bf16, div_f16, exp_bf16, exp_f16, f16_from_f32, f16_to_f32,
+    layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16, recip_bf16, recip_f16,
+    rsqrt_bf16, rsqrt_f16, sigmoid_bf16, sigmoid_f16, softmax_apply, softmax_stats, sub_bf16,
+    sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
 };
 use crate::split::Split;
 
@@ -404,4 +404,146 @@ pub fn elementwise_f16(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Resul
         put16(y, i, v);
     }
     Ok(())
+}
+
+/// Largest PatchCorr radius (runtime-c `GAPC_PATCHCORR_MAX_RADIUS`).
+pub const PATCHCORR_MAX_RADIUS: u32 = 7;
+
+/// ai.gapc PatchCorr in fp16 (runtime-c `gapc_patchcorr_f16_args_t`;
+/// docs/numerics.md "PatchCorr").
+#[derive(Debug, Clone, Copy)]
+pub struct PatchCorrF16<'a> {
+    /// `[patches][channels][3][3]` f16.
+    pub gmap: &'a [u8],
+    /// `[frames][channels][height][width]` f16.
+    pub fmap: &'a [u8],
+    /// `[edges][2][3][3]` f32 (x, then y).
+    pub coords: &'a [u8],
+    /// `[edges]` int32 each.
+    pub kk: &'a [u8],
+    pub jj: &'a [u8],
+    pub edges: u32,
+    pub patches: u32,
+    pub frames: u32,
+    pub channels: u32,
+    pub height: u32,
+    pub width: u32,
+    pub radius: u32,
+}
+
+/// floor of a coordinate clamped to ±2^20 (NaN → −2^20) and its exact
+/// fractional part.
+fn patchcorr_floor(c: f32) -> (i64, f32) {
+    const LIM: f32 = 1_048_576.0;
+    let c = if c.is_nan() || c < -LIM {
+        -LIM
+    } else if c > LIM {
+        LIM
+    } else {
+        c
+    };
+    let mut t = c as i32;
+    if t as f32 > c {
+        t -= 1;
+    }
+    (i64::from(t), c - t as f32)
+}
+
+/// `y[e][dy][dx][p]` (f16, `[edges][2r+1][2r+1][3][3]`): bilinear samples of
+/// the dot-product map of gmap's patch pixel with fmap; an out-of-range
+/// index writes zeros for its edge (returns `true`). Splits edges.
+pub fn patchcorr_f16(a: &PatchCorrF16<'_>, y: &mut [u8], split: Split) -> Result<bool, Error> {
+    const K: &str = "patchcorr_f16";
+    if a.radius > PATCHCORR_MAX_RADIUS {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "radius exceeds PATCHCORR_MAX_RADIUS",
+        });
+    }
+    let n = 2 * a.radius as usize + 1;
+    let taps = n + 1;
+    let per_edge = n * n * 9;
+    let plane = check::product(K, "fmap plane overflows", &[a.height, a.width])?;
+    let per_frame = check::bytes(K, plane, a.channels as usize)?;
+    let per_patch = check::bytes(K, 9, a.channels as usize)?;
+    let e = a.edges as usize;
+    check::operand(
+        K,
+        "gmap",
+        check::bytes(K, check::bytes(K, per_patch, a.patches as usize)?, 2)?,
+        a.gmap.len(),
+    )?;
+    check::operand(
+        K,
+        "fmap",
+        check::bytes(K, check::bytes(K, per_frame, a.frames as usize)?, 2)?,
+        a.fmap.len(),
+    )?;
+    check::operand(K, "coords", check::bytes(K, e, 72)?, a.coords.len())?;
+    check::operand(K, "kk", check::bytes(K, e, 4)?, a.kk.len())?;
+    check::operand(K, "jj", check::bytes(K, e, 4)?, a.jj.len())?;
+    check::operand(
+        K,
+        "y",
+        check::bytes(K, check::bytes(K, e, per_edge)?, 2)?,
+        y.len(),
+    )?;
+    if i64::from(a.height) >= 1 << 31 || i64::from(a.width) >= 1 << 31 {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "map exceeds 2^31 pixels per axis",
+        });
+    }
+    let g16 = |i: usize| f16_to_f32(F16::load(a.gmap, i).unwrap_or(F16(0)));
+    let f16v = |i: usize| f16_to_f32(F16::load(a.fmap, i).unwrap_or(F16(0)));
+    let (h, w, r) = (i64::from(a.height), i64::from(a.width), i64::from(a.radius));
+    // row[t] = dot(gmap column at gbase, fmap[fbase + (yy, x0 + t − r)]).
+    let row = |gbase: usize, fbase: usize, yy: i64, x0: i64, out: &mut [f32]| {
+        for (t, o) in out.iter_mut().enumerate() {
+            let xx = x0 + t as i64 - r;
+            let mut acc = 0.0f32;
+            if (0..h).contains(&yy) && (0..w).contains(&xx) {
+                let off = fbase + yy as usize * a.width as usize + xx as usize;
+                for ch in 0..a.channels as usize {
+                    acc += g16(gbase + ch * 9) * f16v(off + ch * plane);
+                }
+            }
+            *o = acc;
+        }
+    };
+    let mut bad = false;
+    for e in split.range(e) {
+        let ye = y
+            .get_mut(2 * e * per_edge..2 * (e + 1) * per_edge)
+            .unwrap_or(&mut []);
+        let k = i32::load(a.kk, e).unwrap_or(-1);
+        let j = i32::load(a.jj, e).unwrap_or(-1);
+        if k < 0 || k as u32 >= a.patches || j < 0 || j as u32 >= a.frames {
+            ye.fill(0);
+            bad = true;
+            continue;
+        }
+        let fbase = j as usize * per_frame;
+        for p in 0..9 {
+            let gbase = k as usize * per_patch + p;
+            let (x0, ax) = patchcorr_floor(f32::load(a.coords, e * 18 + p).unwrap_or(0.0));
+            let (y0, ay) = patchcorr_floor(f32::load(a.coords, e * 18 + 9 + p).unwrap_or(0.0));
+            let w00 = (1.0 - ay) * (1.0 - ax);
+            let w01 = (1.0 - ay) * ax;
+            let w10 = ay * (1.0 - ax);
+            let w11 = ay * ax;
+            let mut top = [0f32; 2 * PATCHCORR_MAX_RADIUS as usize + 2];
+            let mut bot = top;
+            row(gbase, fbase, y0 - r, x0, &mut top[..taps]);
+            for dy in 0..n {
+                row(gbase, fbase, y0 + dy as i64 + 1 - r, x0, &mut bot[..taps]);
+                for dx in 0..n {
+                    let v = w00 * top[dx] + w01 * top[dx + 1] + w10 * bot[dx] + w11 * bot[dx + 1];
+                    let _ = f16_from_f32(v).store(ye, (dy * n + dx) * 9 + p);
+                }
+                top = bot;
+            }
+        }
+    }
+    Ok(bad)
 }

@@ -519,3 +519,83 @@ fn requantize_hwc_matches_reference_and_checks_ranges() {
         "no channels"
     );
 }
+
+/// PatchCorr: gapc-rt's kernel, on 1, 3 and 8 cores, equals
+/// gapc-numerics' `patch_corr_f16` bit for bit on random maps and
+/// coordinates that reach outside the map (and NaN / huge ones).
+#[test]
+fn patchcorr_equals_numerics() {
+    use gapc_numerics::patchcorr::{patch_corr_f16, PatchCorrDims};
+    use gapc_rt::kernels_f16::{patchcorr_f16, PatchCorrF16};
+    use gapc_rt::split::Split;
+    let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+    for (radius, ch, h, w) in [
+        (3usize, 16usize, 9usize, 11usize),
+        (1, 3, 4, 5),
+        (7, 2, 20, 3),
+    ] {
+        let d = PatchCorrDims {
+            edges: 13,
+            patches: 4,
+            frames: 3,
+            channels: ch,
+            height: h,
+            width: w,
+            radius,
+        };
+        let val = |rng: &mut Rng| f16::from_f32(rng.range(-3000, 3000) as f32 / 997.0);
+        let g: Vec<f16> = (0..d.patches * ch * 9).map(|_| val(&mut rng)).collect();
+        let f: Vec<f16> = (0..d.frames * ch * h * w).map(|_| val(&mut rng)).collect();
+        let mut c: Vec<f32> = (0..d.edges * 18)
+            .map(|_| rng.range(-400, 1600) as f32 / 113.0)
+            .collect();
+        c[5] = f32::NAN;
+        c[30] = 3.0e9;
+        c[31] = -0.0;
+        let kk: Vec<i64> = (0..d.edges).map(|_| i64::from(rng.range(0, 3))).collect();
+        let jj: Vec<i64> = (0..d.edges).map(|_| i64::from(rng.range(0, 2))).collect();
+        let want = patch_corr_f16(&d, &g, &f, &c, &kk, &jj).unwrap();
+        let b16 = |v: &[f16]| {
+            v.iter()
+                .flat_map(|x| x.to_bits().to_le_bytes())
+                .collect::<Vec<u8>>()
+        };
+        let b32 = |v: &[i64]| {
+            v.iter()
+                .flat_map(|&x| (x as i32).to_le_bytes())
+                .collect::<Vec<u8>>()
+        };
+        let (gb, fb, kb, jb) = (b16(&g), b16(&f), b32(&kk), b32(&jj));
+        let cb: Vec<u8> = c.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let args = PatchCorrF16 {
+            gmap: &gb,
+            fmap: &fb,
+            coords: &cb,
+            kk: &kb,
+            jj: &jb,
+            edges: d.edges as u32,
+            patches: d.patches as u32,
+            frames: d.frames as u32,
+            channels: ch as u32,
+            height: h as u32,
+            width: w as u32,
+            radius: radius as u32,
+        };
+        for cores in [1u32, 3, 8] {
+            let mut y = vec![0x55u8; 2 * d.out_len()];
+            for core in 0..cores {
+                let bad = patchcorr_f16(
+                    &args,
+                    &mut y,
+                    Split {
+                        core,
+                        n_cores: cores,
+                    },
+                )
+                .unwrap();
+                assert!(!bad);
+            }
+            assert_eq!(y, b16(&want), "radius {radius}, {cores} cores");
+        }
+    }
+}

@@ -89,7 +89,12 @@ pub struct Field {
     pub bstride: u64,
 }
 
-fn ptr(name: &'static str, ctype: &'static str, level: &'static str, offset: u64) -> Field {
+pub(crate) fn ptr(
+    name: &'static str,
+    ctype: &'static str,
+    level: &'static str,
+    offset: u64,
+) -> Field {
     Field {
         name,
         kind: "ptr",
@@ -115,7 +120,7 @@ fn bptr(
         ..ptr(name, ctype, level, offset)
     }
 }
-fn int(name: &'static str, v: u64) -> Field {
+pub(crate) fn int(name: &'static str, v: u64) -> Field {
     Field {
         name,
         kind: "int",
@@ -280,15 +285,15 @@ pub fn missing_fn_name(k: KernelKind) -> String {
     s
 }
 
-struct Op_<'a> {
-    level: &'static str,
-    offset: u64,
-    dtype: DType,
-    shape: &'a [u64],
-    strides: &'a [u64],
+pub(crate) struct Op_<'a> {
+    pub(crate) level: &'static str,
+    pub(crate) offset: u64,
+    pub(crate) dtype: DType,
+    pub(crate) shape: &'a [u64],
+    pub(crate) strides: &'a [u64],
 }
 
-fn operand<'a>(p: &Program, k: &'a Kernel, role: OperandRole) -> Option<Op_<'a>> {
+pub(crate) fn operand<'a>(p: &Program, k: &'a Kernel, role: OperandRole) -> Option<Op_<'a>> {
     let o = k.operands.iter().find(|o| o.role == role)?;
     let b = p.buffers.get(o.addr.buffer)?;
     if b.level == gapc_program::Level::L3 {
@@ -319,7 +324,7 @@ fn int8_types(x: &Op_, y: &Op_) -> Result<(&'static str, &'static str), String> 
     ))
 }
 
-fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
+pub(crate) fn contiguous(shape: &[u64], strides: &[u64], elem: u64) -> bool {
     let mut expect = elem;
     for (n, s) in shape.iter().zip(strides).rev() {
         if *n > 1 && *s != expect {
@@ -971,6 +976,7 @@ fn map(
             ];
         }
         KernelKind::ClusterGatherF16 => gather(p, g, k, op, c)?,
+        KernelKind::ClusterPatchCorrF16 => crate::kernels_custom::patch_corr(p, g, k, op, c)?,
         KernelKind::ClusterScatterF16 => {
             let Some(Op::ScatterElements { axis, reduction }) = op else {
                 return Err(format!("{op_name} on the scatter kernel"));

@@ -11,6 +11,7 @@ mod context;
 pub mod host;
 pub mod joblog;
 mod kernels;
+mod kernels_custom;
 mod names;
 mod numbers;
 mod render;

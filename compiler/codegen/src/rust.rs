@@ -550,6 +550,7 @@ fn translate(
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
         "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
         "gapc_scatter_elements_f16_args_t" => ("ScatterElementsF16", "scatter_elements_f16", "y"),
+        "gapc_patchcorr_f16_args_t" => ("PatchCorrF16", "patchcorr_f16", "y"),
         other => return Err(format!("no gapc-rt mapping for {other}")),
     };
     let out = span_of(p, k, need(out_name)?, batch)?;
@@ -828,6 +829,17 @@ fn translate(
             };
             fields.push(field("kind", "lit", kind));
         }
+        "PatchCorrF16" => {
+            for n in ["gmap", "fmap", "coords", "kk", "jj"] {
+                fields.push(slice(n, must(slot(n, false)?, n)?));
+            }
+            ints(
+                &[
+                    "edges", "patches", "frames", "channels", "height", "width", "radius",
+                ],
+                &mut fields,
+            )?;
+        }
         _ => return Err(format!("no gapc-rt mapping for {args_type}")),
     }
     Ok(CallRs {
@@ -836,7 +848,7 @@ fn translate(
         ins,
         out,
         fields,
-        returns_bad: entry == "gather_rows",
+        returns_bad: matches!(entry, "gather_rows" | "patchcorr_f16"),
     })
 }
 

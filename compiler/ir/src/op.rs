@@ -334,6 +334,14 @@ impl Op {
         }
     }
 
+    /// Float inputs a low-precision kernel of this op still reads as f32
+    /// (never narrowed by the quantizer or the planner): PatchCorr's `coords`,
+    /// because an f16 pixel coordinate near 64 is quantized to 1/32 pixel,
+    /// a 3 % error of the bilinear weights (docs/numerics.md "PatchCorr").
+    pub fn keeps_f32_input(&self, slot: usize) -> bool {
+        matches!(self, Op::PatchCorr { .. }) && slot == 2
+    }
+
     /// Inputs that must be present (the rest are optional and may be `None`).
     pub fn required_inputs(&self) -> usize {
         self.input_arity().0

@@ -16,13 +16,14 @@
 //! Modules: [`int8`] (NE16 requantization, multipliers), [`elementwise`]
 //! (int8 add, pools, concat), [`float`] (f16/bf16 conversions and ops),
 //! [`approx`] (exp, sigmoid, tanh, rsqrt, reciprocal), [`kernels`] (dot
-//! products, LayerNorm, softmax).
+//! products, LayerNorm, softmax), [`patchcorr`] (the fp16 PatchCorr custom op).
 
 pub mod approx;
 pub mod elementwise;
 pub mod float;
 pub mod int8;
 pub mod kernels;
+pub mod patchcorr;
 
 pub use half::{bf16, f16};
 

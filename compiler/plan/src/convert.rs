@@ -37,8 +37,13 @@ fn exempt(op: &Op) -> bool {
 
 /// Storage the kernel of `n` reads input `v` in, when it is prescribed.
 fn required(g: &Graph, precs: &Precisions, n: NodeId, v: ValueId) -> Option<DType> {
-    if exempt(&g.node(n).op) || !g.value(v).ty.dtype.is_float() {
+    let node = g.node(n);
+    if exempt(&node.op) || !g.value(v).ty.dtype.is_float() {
         return None;
+    }
+    let slot = node.inputs.iter().position(|i| *i == Some(v));
+    if slot.is_some_and(|s| node.op.keeps_f32_input(s)) {
+        return Some(DType::F32);
     }
     Some(precs.exec(n).storage())
 }

@@ -161,6 +161,12 @@ pub fn kernel_cycles(kind: KernelKind, op: &Op, prec: ExecPrecision, w: &Work, t
         KernelKind::ClusterDataMove | KernelKind::Convert => {
             per_core(w.out_elems as f64 * MOVE_CYCLES_PER_ELEM, cores) + sync
         }
+        // fmap is read in place from L2 (a frame map does not fit L1): one
+        // L2 load per MAC; the simulator charges the actual residences.
+        KernelKind::ClusterPatchCorrF16 => {
+            gapc_program::kernel_cost::patch_corr_cycles(t, w.macs, w.out_elems, w.macs, cores)
+                + sync
+        }
     };
     body + direct
 }
@@ -215,6 +221,17 @@ pub fn whole_work(g: &Graph, n: NodeId) -> Work {
                 w: 1,
                 stride: 1,
                 l2_direct_elems: 0,
+            }
+        }
+        Op::PatchCorr { radius } => {
+            // edges·9·(2R+2)²·C dot-product MACs (the accounting's count).
+            let ch = in_dims(g, n, 0).get(1).copied().unwrap_or(1);
+            let taps = 2 * *radius as u64 + 2;
+            Work {
+                out_elems,
+                macs: out.first().copied().unwrap_or(0) * 9 * taps * taps * ch,
+                k: ch,
+                ..Work::default()
             }
         }
         Op::MaxPool(p) | Op::AveragePool(p) => Work {

@@ -31,6 +31,7 @@
 //! outstanding at the end.
 
 mod glob;
+pub mod kernel_cost;
 mod precision;
 mod text;
 mod types;

@@ -181,6 +181,8 @@ pub enum KernelKind {
     Convert,
     /// Software-emulated f32 (targets without FPU, or ops with no other kernel).
     ClusterElementwiseF32,
+    /// ai.gapc PatchCorr in fp16 (f32 coords), edges split over the cores.
+    ClusterPatchCorrF16,
 }
 
 impl KernelKind {
@@ -209,6 +211,7 @@ impl KernelKind {
             KernelKind::ClusterDataMove => "ClusterDataMove",
             KernelKind::Convert => "Convert",
             KernelKind::ClusterElementwiseF32 => "ClusterElementwiseF32",
+            KernelKind::ClusterPatchCorrF16 => "ClusterPatchCorrF16",
         }
     }
 

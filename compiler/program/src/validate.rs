@@ -656,7 +656,11 @@ fn check_dtypes(p: &Program, j: JobId, k: &Kernel, errs: &mut Vec<ProgramError>)
             }
         }
         let data = matches!(o.role, OperandRole::Input(_) | OperandRole::Output(_));
-        if data && !converts && is_activation_storage(o.dtype) && o.dtype != needed {
+        // PatchCorr reads its coords (input 2) as f32 (Op::keeps_f32_input).
+        let f32_coords = k.kernel == KernelKind::ClusterPatchCorrF16
+            && o.role == OperandRole::Input(2)
+            && o.dtype == DType::F32;
+        if data && !converts && !f32_coords && is_activation_storage(o.dtype) && o.dtype != needed {
             errs.push(ProgramError::PrecisionDType {
                 job: j,
                 kernel: k.kernel.name(),

@@ -391,7 +391,12 @@ impl Builder<'_> {
             if self.values[v] == Storage::Native {
                 continue;
             }
-            let nv = if self.g.const_data(v).is_some() {
+            let keep_f32 = self.g.node(n).op.keeps_f32_input(i);
+            let nv = if keep_f32 && self.g.const_data(v).is_some() {
+                v
+            } else if keep_f32 {
+                self.float_input(n, v, Prec::F32)?
+            } else if self.g.const_data(v).is_some() {
                 self.const_float(v, p)
             } else {
                 self.float_input(n, v, p)?

@@ -700,6 +700,7 @@ fn float_node(
             out.into_iter().map(|t| narrow(t, p)).collect()
         }
         Op::Binary(BinaryOp::Pow) => Err(format!("Pow has no {} kernel", p.name())),
+        Op::PatchCorr { radius } => patch_corr(p, *radius, ins, od),
         Op::LayerNorm { axis, epsilon } => {
             if p != Prec::Fp16 {
                 return Err("LayerNorm is defined for fp16 only (layernorm_f16)".into());
@@ -907,4 +908,41 @@ fn float_node(
             p.name()
         )),
     }
+}
+
+/// PatchCorr in fp16 storage (`gapc_numerics::patchcorr`): f16 gmap/fmap,
+/// f32 coords, integer indices, f16 output.
+fn patch_corr(p: Prec, radius: usize, ins: &[Option<&Tensor>], od: &[usize]) -> R<Vec<Tensor>> {
+    use gapc_numerics::patchcorr::{patch_corr_f16, PatchCorrDims};
+    if p != Prec::Fp16 {
+        return Err(format!("PatchCorr has no {} kernel (fp16 only)", p.name()));
+    }
+    let gmap = f16_vec(req(ins, 0)?)?;
+    let fmap = f16_vec(req(ins, 1)?)?;
+    let coords = match req(ins, 2)?.data() {
+        Data::F32(v) => v.clone(),
+        d => return Err(format!("PatchCorr coords must be f32, got {}", d.dtype())),
+    };
+    let ints = |i: usize, what: &str| -> R<Vec<i64>> {
+        req(ins, i)?
+            .data()
+            .to_i64_vec()
+            .ok_or_else(|| format!("PatchCorr {what} must be integers"))
+    };
+    let (kk, jj) = (ints(3, "kk")?, ints(4, "jj")?);
+    let (gd, fd) = (req(ins, 0)?.dims(), req(ins, 1)?.dims());
+    let (&[patches, channels, 3, 3], &[frames, _, height, width]) = (gd, fd) else {
+        return Err(format!("PatchCorr gmap {gd:?} / fmap {fd:?} are not [P,C,3,3] / [F,C,H,W]"));
+    };
+    let d = PatchCorrDims {
+        edges: kk.len(),
+        patches,
+        frames,
+        channels,
+        height,
+        width,
+        radius,
+    };
+    let out = patch_corr_f16(&d, &gmap, &fmap, &coords, &kk, &jj).map_err(|e| e.to_string())?;
+    Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
 }

@@ -218,6 +218,9 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 per_core(out as f64 * CONVERT_INT_INSTR, cores)
             }
         }
+        KernelKind::ClusterPatchCorrF16 => {
+            gapc_program::kernel_cost::patch_corr_cycles(t, k.macs, out, 0, cores)
+        }
         // NE16 kinds never reach here (engine checked by validate_program).
         KernelKind::Ne16Conv3x3
         | KernelKind::Ne16Depthwise3x3
@@ -226,14 +229,28 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
     };
     // Operands that stay in L2 are read by the cores directly: every 32-bit load
     // pays the L2 latency. Each byte of such an operand is loaded at least once.
+    let in_l2 = |o: &&Operand| p.buffers.get(o.addr.buffer).map(|b| b.level) == Some(Level::L2);
+    let patch_corr = k.kernel == KernelKind::ClusterPatchCorrF16;
     let l2_bytes: u64 = k
         .operands
         .iter()
-        .filter(|o| p.buffers.get(o.addr.buffer).map(|b| b.level) == Some(Level::L2))
+        .filter(in_l2)
+        .filter(|o| !(patch_corr && matches!(o.role, OperandRole::Input(0 | 1))))
         .map(|o| o.elements() * o.dtype.size_bytes() as u64)
         .sum();
+    // PatchCorr's gmap/fmap are read with one halfword load per MAC each.
+    let window_loads: u64 = if patch_corr {
+        k.operands
+            .iter()
+            .filter(in_l2)
+            .filter(|o| matches!(o.role, OperandRole::Input(0 | 1)))
+            .count() as u64
+            * k.macs
+    } else {
+        0
+    };
     let l2_stall = per_core(
-        l2_bytes.div_ceil(4) as f64 * f64::from(t.memory.l2.cluster_access_cycles),
+        (l2_bytes.div_ceil(4) + window_loads) as f64 * f64::from(t.memory.l2.cluster_access_cycles),
         cores,
     );
     ClusterCost { body, l2_stall }
