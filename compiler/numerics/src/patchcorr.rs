@@ -176,7 +176,11 @@ pub fn patch_corr_f16(
     }
     let checks = [
         ("gmap", gmap.len(), d.patches * d.channels * 9),
-        ("fmap", fmap.len(), d.frames * d.channels * d.height * d.width),
+        (
+            "fmap",
+            fmap.len(),
+            d.frames * d.channels * d.height * d.width,
+        ),
         ("coords", coords.len(), d.edges * 18),
         ("kk", kk.len(), d.edges),
         ("jj", jj.len(), d.edges),

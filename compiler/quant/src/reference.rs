@@ -932,7 +932,9 @@ fn patch_corr(p: Prec, radius: usize, ins: &[Option<&Tensor>], od: &[usize]) -> 
     let (kk, jj) = (ints(3, "kk")?, ints(4, "jj")?);
     let (gd, fd) = (req(ins, 0)?.dims(), req(ins, 1)?.dims());
     let (&[patches, channels, 3, 3], &[frames, _, height, width]) = (gd, fd) else {
-        return Err(format!("PatchCorr gmap {gd:?} / fmap {fd:?} are not [P,C,3,3] / [F,C,H,W]"));
+        return Err(format!(
+            "PatchCorr gmap {gd:?} / fmap {fd:?} are not [P,C,3,3] / [F,C,H,W]"
+        ));
     };
     let d = PatchCorrDims {
         edges: kk.len(),
