@@ -9,6 +9,7 @@
 
 mod convert;
 mod cost;
+mod custom;
 mod emit;
 mod memory;
 mod model;
@@ -114,6 +115,7 @@ pub fn plan_full(
     target: &Target,
     opts: &PlanOptions,
 ) -> Result<Planned, PlanError> {
+    custom::check(graph, precisions, target, opts)?;
     match convert::insert_conversions(graph, precisions) {
         Some(c) => {
             let program = emit::plan(&c.graph, &c.precs, target, opts, &c.inserted)?;
