@@ -275,3 +275,78 @@ fn tinydevo_code_is_deterministic_and_headers_are_snapshotted() {
     insta::assert_snapshot!("tinydevo_240x180_network_h", text("network.h"));
     insta::assert_snapshot!("tinydevo_240x180_memory_map_h", text("memory_map.h"));
 }
+
+/// The committed PatchCorr instance (24 edges, 2 frames of 64×24×32):
+/// fp16 maps, f32 coords, int64 kk/jj narrowed to int32, verified bit-exact
+/// in C (plain and sanitized) and Rust.
+#[test]
+fn patchcorr_verifies_bit_exact() {
+    let d = repo().join("models/data/patchcorr/test.npz");
+    let d = d.to_str().unwrap();
+    let s = compile_verify(
+        "models/onnx/patchcorr.onnx",
+        &[
+            "--dim",
+            "edges=24",
+            "--dim",
+            "frames=2",
+            "--dim",
+            "height=24",
+            "--dim",
+            "width=32",
+            "--dim",
+            "patches=12",
+            "--calib",
+            d,
+            "--verify-input",
+            d,
+        ],
+    );
+    let line = verified_line(&s);
+    assert!(
+        line.contains("21168 bytes") && line.contains("main_host, main_host_sanitize, rust crate"),
+        "{line}"
+    );
+}
+
+/// A PatchCorr whose fmap and gmap do not fit the usable L2 is refused
+/// before planning with the bytes it needs and the shortfall, and nothing
+/// is written.
+#[test]
+fn patchcorr_too_big_for_l2_is_a_clear_error() {
+    let out = tempfile::tempdir().unwrap();
+    let target = out.path().join("pc");
+    let d = repo().join("models/data/patchcorr/test.npz");
+    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+        .arg("compile")
+        .arg(repo().join("models/onnx/patchcorr.onnx"))
+        .arg("-o")
+        .arg(&target)
+        .args([
+            "--dim",
+            "edges=24",
+            "--dim",
+            "frames=2",
+            "--dim",
+            "height=24",
+            "--dim",
+            "width=32",
+            "--dim",
+            "patches=12",
+            "--l2-usable",
+            "200000",
+            "--calib",
+        ])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{stderr}");
+    // fmap f16 [2,64,24,32] = 196,608 B + gmap f16 [12,64,3,3] = 13,824 B.
+    assert!(
+        stderr.contains("PatchCorr needs fmap and gmap resident in L2")
+            && stderr.contains("= 210432 bytes, 200000 available (short by 10432)"),
+        "{stderr}"
+    );
+    assert!(!target.exists(), "an output directory was written");
+}
