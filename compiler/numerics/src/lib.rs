@@ -16,9 +16,10 @@
 //! Modules: [`int8`] (NE16 requantization, multipliers), [`elementwise`]
 //! (int8 add, pools, concat), [`float`] (f16/bf16 conversions and ops),
 //! [`approx`] (exp, sigmoid, tanh, rsqrt, reciprocal), [`kernels`] (dot
-//! products, LayerNorm, softmax), [`patchcorr`] (the fp16 PatchCorr custom op).
+//! products, LayerNorm, softmax), [`patchcorr`] (the fp16 PatchCorr custom op), [`bundle`] (f32 BundleAdjust, sin/cos).
 
 pub mod approx;
+pub mod bundle;
 pub mod elementwise;
 pub mod float;
 pub mod int8;

@@ -147,10 +147,11 @@ impl Precisions {
                 ) => float,
                 Op::Binary(BinaryOp::Div | BinaryOp::Pow) => float,
                 Op::Quantize { .. } | Op::Dequantize { .. } => follow,
-                // Geometry: the paper runs correlation in fp16 and bundle
-                // adjustment in bf16.
+                // Geometry: correlation in fp16 (as the paper); bundle
+                // adjustment in f32, because bf16 storage is useless for it
+                // (docs/quantization.md "BundleAdjust").
                 Op::PatchCorr { .. } => ExecPrecision::Fp16,
-                Op::BundleAdjust { .. } => ExecPrecision::Bf16,
+                Op::BundleAdjust { .. } => ExecPrecision::F32,
             };
             p.node.insert(n, e);
             for &o in &node.outputs {

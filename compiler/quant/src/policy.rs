@@ -227,7 +227,9 @@ fn default_for(
         // Gemm/MatMul left after canonicalization multiply two activations:
         // fp16 by default (int8 MatMul on request; docs/quantization.md says why).
         Op::Gemm(_) | Op::MatMul => Prec::Fp16,
-        Op::BundleAdjust { .. } => Prec::Bf16,
+        // bf16 storage moves depths by more than a Gauss-Newton step
+        // (docs/quantization.md "BundleAdjust"): f32 on the cluster FPU.
+        Op::BundleAdjust { .. } => Prec::F32,
         Op::PatchCorr { .. } => Prec::Fp16,
         // Mean over trailing axes (dynamo's global average pool): int8 after int8.
         Op::Reduce(_) if trailing_mean(g, n).is_some() => follow(g),

@@ -675,6 +675,15 @@ fn float_node(
     od: &[usize],
 ) -> R<Vec<Tensor>> {
     let has_float = ins.iter().flatten().any(|t| t.dtype().is_float());
+    if let Op::BundleAdjust {
+        t0,
+        iterations,
+        lmbda,
+        ep,
+    } = &node.op
+    {
+        return bundle_adjust(p, (*t0, *iterations, *lmbda, *ep), ins);
+    }
     if p == Prec::F32 || !has_float {
         return interp(&node.op, ins);
     }
@@ -947,4 +956,69 @@ fn patch_corr(p: Prec, radius: usize, ins: &[Option<&Tensor>], od: &[usize]) -> 
     };
     let out = patch_corr_f16(&d, &gmap, &fmap, &coords, &kk, &jj).map_err(|e| e.to_string())?;
     Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+}
+
+/// BundleAdjust in f32 (`gapc_numerics::bundle`): the only precision it has
+/// a kernel for (docs/quantization.md "BundleAdjust").
+fn bundle_adjust(
+    p: Prec,
+    (t0, iterations, lmbda, ep): (usize, usize, f32, f32),
+    ins: &[Option<&Tensor>],
+) -> R<Vec<Tensor>> {
+    use gapc_numerics::bundle::{bundle_adjust_f32, BundleDims};
+    if p != Prec::F32 {
+        return Err(format!(
+            "BundleAdjust has no {} kernel (f32 only: bf16 storage moves depths by more than one \
+             Gauss-Newton step, docs/quantization.md)",
+            p.name()
+        ));
+    }
+    let f = |i: usize| -> R<Vec<f32>> {
+        match req(ins, i)?.data() {
+            Data::F32(v) => Ok(v.clone()),
+            d => Err(format!(
+                "BundleAdjust input #{i} must be f32, got {}",
+                d.dtype()
+            )),
+        }
+    };
+    let (poses, patches, intr, target, weight) = (f(0)?, f(1)?, f(2)?, f(3)?, f(4)?);
+    let n_poses = poses.len() / 7;
+    let n_patches = patches.len() / 3;
+    let edges = target.len() / 2;
+    let idx = |i: usize, bound: usize, what: &str| -> R<Vec<usize>> {
+        let v = req(ins, i)?
+            .data()
+            .to_i64_vec()
+            .ok_or_else(|| format!("BundleAdjust {what} must be integers"))?;
+        v.iter()
+            .enumerate()
+            .map(|(e, &x)| {
+                usize::try_from(x)
+                    .ok()
+                    .filter(|&u| u < bound)
+                    .ok_or_else(|| {
+                        format!("BundleAdjust {what}[{e}] = {x} is out of range 0..{bound}")
+                    })
+            })
+            .collect()
+    };
+    let ii = idx(5, n_poses, "ii")?;
+    let jj = idx(6, n_poses, "jj")?;
+    let kk = idx(7, n_patches, "kk")?;
+    let d = BundleDims {
+        poses: n_poses,
+        patches: n_patches,
+        edges,
+        t0,
+        iterations,
+        lmbda,
+        ep,
+    };
+    let (tp, xp) = bundle_adjust_f32(&d, &poses, &patches, &intr, &target, &weight, &ii, &jj, &kk)
+        .map_err(|e| e.to_string())?;
+    Ok(vec![
+        tensor(vec![n_poses, 7], Data::F32(tp))?,
+        tensor(vec![n_patches, 3], Data::F32(xp))?,
+    ])
 }
