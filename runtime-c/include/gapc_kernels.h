@@ -323,6 +323,26 @@ typedef struct {
 } gapc_patchcorr_f16_args_t;
 void gapc_patchcorr_f16(void *args); /* splits edges */
 
+/* ai.gapc BundleAdjust in f32 (docs/numerics.md "BundleAdjust", the contract
+ * of gapc-numerics' bundle.rs, line for line): Gauss-Newton on poses
+ * t0..n_poses-1 and every inverse depth. Runs on core 0 only (the phases
+ * depend on each other); the other cores return. scratch holds
+ * dim*dim + dim*n_patches + 4*n_patches + 2*dim floats, dim = 6*(n_poses - t0)
+ * <= 6*GAPC_BUNDLE_MAX_FREE_POSES. *status (if not NULL): 0 ok, 1 bad shape or
+ * index, 2 singular depth, 3 not positive definite, 4 non-finite update
+ * (outputs then hold the last finite state). */
+#define GAPC_BUNDLE_MAX_FREE_POSES 16
+typedef struct {
+    const float *poses, *patches, *intrinsics, *target, *weight; /* [N][7], [P][3], [4], [E][2], [E][2] */
+    const int32_t *ii, *jj, *kk;                                 /* [E] */
+    float *poses_out, *patches_out;                              /* [N][7], [P][3] */
+    float *scratch;
+    uint32_t n_poses, n_patches, edges, t0, iterations;
+    float lmbda, ep;
+    int *status;
+} gapc_bundle_adjust_f32_args_t;
+void gapc_bundle_adjust_f32(void *args);
+
 #ifdef __cplusplus
 }
 #endif

@@ -305,3 +305,385 @@ void gapc_patchcorr_f16(void *args)
         }
     }
 }
+
+/* ---- BundleAdjust (f32), line for line with gapc-numerics bundle.rs ---- */
+
+static float f32_bits(uint32_t b)
+{
+    float f;
+    memcpy(&f, &b, sizeof f);
+    return f;
+}
+
+static void ba_sincos(float x, float *so, float *co)
+{
+    if (x != x || x < -1048576.0f || x > 1048576.0f) {
+        *so = f32_bits(0x7FC00000u);
+        *co = f32_bits(0x7FC00000u);
+        return;
+    }
+    int32_t k = gapc_round_half_even_f32(x * f32_bits(0x3F22F983u));
+    float kf = (float)k;
+    float r = (x - kf * f32_bits(0x3FC90000u)) - kf * f32_bits(0x39FDAA22u);
+    float r2 = r * r;
+    float s = f32_bits(0x3638EF1Du);
+    s = s * r2 + f32_bits(0xB9500D01u);
+    s = s * r2 + f32_bits(0x3C088889u);
+    s = s * r2 + f32_bits(0xBE2AAAABu);
+    s = s * r2 + 1.0f;
+    s = s * r;
+    float c = f32_bits(0x37D00D01u);
+    c = c * r2 + f32_bits(0xBAB60B61u);
+    c = c * r2 + f32_bits(0x3D2AAAABu);
+    c = c * r2 - 0.5f;
+    c = c * r2 + 1.0f;
+    switch (k & 3) {
+    case 0: *so = s; *co = c; break;
+    case 1: *so = c; *co = -s; break;
+    case 2: *so = -s; *co = -c; break;
+    default: *so = -c; *co = s; break;
+    }
+}
+
+static void ba_mat_vec(const float m[3][3], const float v[3], float out[3])
+{
+    for (int r = 0; r < 3; r++) {
+        out[r] = m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2];
+    }
+}
+
+static void ba_mat_mul(const float a[3][3], const float b[3][3], float out[3][3])
+{
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 3; c++) {
+            out[r][c] = a[r][0] * b[0][c] + a[r][1] * b[1][c] + a[r][2] * b[2][c];
+        }
+    }
+}
+
+static void ba_skew(const float v[3], float s[3][3])
+{
+    s[0][0] = 0.0f; s[0][1] = -v[2]; s[0][2] = v[1];
+    s[1][0] = v[2]; s[1][1] = 0.0f; s[1][2] = -v[0];
+    s[2][0] = -v[1]; s[2][1] = v[0]; s[2][2] = 0.0f;
+}
+
+static void ba_normalised(const float q[4], float out[4])
+{
+    float n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    float inv = gapc_rsqrt_f32(n2);
+    for (int i = 0; i < 4; i++) {
+        out[i] = q[i] * inv;
+    }
+}
+
+static void ba_quat_to_rot(const float q0[4], float m[3][3])
+{
+    float q[4];
+    ba_normalised(q0, q);
+    float x = q[0], y = q[1], z = q[2], w = q[3];
+    m[0][0] = 1.0f - 2.0f * (y * y + z * z);
+    m[0][1] = 2.0f * (x * y - z * w);
+    m[0][2] = 2.0f * (x * z + y * w);
+    m[1][0] = 2.0f * (x * y + z * w);
+    m[1][1] = 1.0f - 2.0f * (x * x + z * z);
+    m[1][2] = 2.0f * (y * z - x * w);
+    m[2][0] = 2.0f * (x * z - y * w);
+    m[2][1] = 2.0f * (y * z + x * w);
+    m[2][2] = 1.0f - 2.0f * (x * x + y * y);
+}
+
+static void ba_quat_mul(const float a[4], const float b[4], float out[4])
+{
+    float ax = a[0], ay = a[1], az = a[2], aw = a[3];
+    float bx = b[0], by = b[1], bz = b[2], bw = b[3];
+    out[0] = aw * bx + ax * bw + ay * bz - az * by;
+    out[1] = aw * by - ax * bz + ay * bw + az * bx;
+    out[2] = aw * bz + ax * by - ay * bx + az * bw;
+    out[3] = aw * bw - ax * bx - ay * by - az * bz;
+}
+
+static void ba_se3_exp(const float xi[6], float dt[3], float dq[4])
+{
+    const float *tau = xi, *phi = xi + 3;
+    float th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2];
+    float k[3][3], kk[3][3], v[3][3], q[4];
+    ba_skew(phi, k);
+    ba_mat_mul(k, k, kk);
+    if (th2 < 1e-12f) {
+        for (int r = 0; r < 3; r++) {
+            for (int c = 0; c < 3; c++) {
+                v[r][c] = (r == c ? 1.0f : 0.0f) + 0.5f * k[r][c];
+            }
+        }
+        q[0] = 0.5f * phi[0]; q[1] = 0.5f * phi[1]; q[2] = 0.5f * phi[2]; q[3] = 1.0f;
+    } else {
+        float th = th2 * gapc_rsqrt_f32(th2);
+        float s, c;
+        ba_sincos(0.5f * th, &s, &c);
+        float a = (2.0f * (s * s)) / th2;
+        float b;
+        if (th < 0.5f) {
+            float p = f32_bits(0xB638EF1Du);
+            p = p * th2 + f32_bits(0x39500D01u);
+            p = p * th2 + f32_bits(0xBC088889u);
+            b = p * th2 + f32_bits(0x3E2AAAABu);
+        } else {
+            b = (th - 2.0f * (s * c)) / (th2 * th);
+        }
+        for (int r = 0; r < 3; r++) {
+            for (int cc = 0; cc < 3; cc++) {
+                v[r][cc] = (r == cc ? 1.0f : 0.0f) + a * k[r][cc] + b * kk[r][cc];
+            }
+        }
+        float sc = s / th;
+        q[0] = sc * phi[0]; q[1] = sc * phi[1]; q[2] = sc * phi[2]; q[3] = c;
+    }
+    ba_mat_vec((const float (*)[3])v, tau, dt);
+    ba_normalised(q, dq);
+}
+
+/* out (2x6) = jp (2x3) * m (3x6) */
+static void ba_jac_times(const float jp[2][3], const float m[3][6], float out[2][6])
+{
+    for (int r = 0; r < 2; r++) {
+        for (int c = 0; c < 6; c++) {
+            out[r][c] = jp[r][0] * m[0][c] + jp[r][1] * m[1][c] + jp[r][2] * m[2][c];
+        }
+    }
+}
+
+static void ba_pose_factor(float d, const float v[3], float out[3][6])
+{
+    float s[3][3];
+    ba_skew(v, s);
+    for (int r = 0; r < 3; r++) {
+        for (int c = 0; c < 6; c++) {
+            out[r][c] = 0.0f;
+        }
+        out[r][r] = d;
+        for (int c = 0; c < 3; c++) {
+            out[r][3 + c] = -s[r][c];
+        }
+    }
+}
+
+static int ba_finite(float v)
+{
+    return v == v && v - v == 0.0f;
+}
+
+static int ba_run(const gapc_bundle_adjust_f32_args_t *a)
+{
+    uint32_t n_poses = a->n_poses, np = a->n_patches, edges = a->edges, t0 = a->t0;
+    if (t0 > n_poses || n_poses - t0 > GAPC_BUNDLE_MAX_FREE_POSES) {
+        return 1;
+    }
+    for (uint32_t e = 0; e < edges; e++) {
+        if (a->ii[e] < 0 || (uint32_t)a->ii[e] >= n_poses || a->jj[e] < 0 || (uint32_t)a->jj[e] >= n_poses ||
+            a->kk[e] < 0 || (uint32_t)a->kk[e] >= np) {
+            return 1;
+        }
+    }
+    float *tp = a->poses_out, *xp = a->patches_out;
+    memcpy(tp, a->poses, sizeof(float) * 7 * n_poses);
+    memcpy(xp, a->patches, sizeof(float) * 3 * np);
+    float fx = a->intrinsics[0], fy = a->intrinsics[1], cx = a->intrinsics[2], cy = a->intrinsics[3];
+    size_t nv = n_poses - t0, dim = 6 * nv;
+    float *bm = a->scratch, *em = bm + dim * dim, *cv = em + dim * np, *wv = cv + np, *q = wv + np, *dz = q + np;
+    float *vv = dz + np, *y = vv + dim;
+    for (uint32_t iter = 0; iter < a->iterations; iter++) {
+        memset(bm, 0, sizeof(float) * dim * dim);
+        memset(em, 0, sizeof(float) * dim * np);
+        memset(cv, 0, sizeof(float) * np);
+        memset(vv, 0, sizeof(float) * dim);
+        memset(wv, 0, sizeof(float) * np);
+        for (uint32_t e = 0; e < edges; e++) {
+            size_t i = (size_t)a->ii[e], j = (size_t)a->jj[e], k = (size_t)a->kk[e];
+            float ri[3][3], rj[3][3], rit[3][3], rij[3][3], rti[3], tij[3], pv[3], rp[3], pj[3];
+            ba_quat_to_rot(tp + i * 7 + 3, ri);
+            ba_quat_to_rot(tp + j * 7 + 3, rj);
+            for (int r = 0; r < 3; r++) {
+                for (int c = 0; c < 3; c++) {
+                    rit[r][c] = ri[c][r];
+                }
+            }
+            ba_mat_mul((const float (*)[3])rj, (const float (*)[3])rit, rij);
+            ba_mat_vec((const float (*)[3])rij, tp + i * 7, rti);
+            for (int r = 0; r < 3; r++) {
+                tij[r] = tp[j * 7 + r] - rti[r];
+            }
+            pv[0] = (xp[k * 3] - cx) / fx;
+            pv[1] = (xp[k * 3 + 1] - cy) / fy;
+            pv[2] = 1.0f;
+            float dep = xp[k * 3 + 2];
+            ba_mat_vec((const float (*)[3])rij, pv, rp);
+            for (int r = 0; r < 3; r++) {
+                pj[r] = rp[r] + tij[r] * dep;
+            }
+            float xc = pj[0], yc = pj[1], zc = pj[2];
+            if (!(zc >= 0.01f)) {
+                continue;
+            }
+            float res[2] = {a->target[e * 2] - (fx * xc / zc + cx), a->target[e * 2 + 1] - (fy * yc / zc + cy)};
+            float jp[2][3] = {{fx / zc, 0.0f, -fx * xc / (zc * zc)}, {0.0f, fy / zc, -fy * yc / (zc * zc)}};
+            float pf[3][6], jjm[2][6], jpr[2][3], ji[2][6], jz[2];
+            ba_pose_factor(dep, pj, pf);
+            ba_jac_times((const float (*)[3])jp, (const float (*)[6])pf, jjm);
+            for (int r = 0; r < 2; r++) {
+                for (int c = 0; c < 3; c++) {
+                    jpr[r][c] = jp[r][0] * rij[0][c] + jp[r][1] * rij[1][c] + jp[r][2] * rij[2][c];
+                }
+            }
+            ba_pose_factor(dep, pv, pf);
+            ba_jac_times((const float (*)[3])jpr, (const float (*)[6])pf, ji);
+            for (int r = 0; r < 2; r++) {
+                for (int c = 0; c < 6; c++) {
+                    ji[r][c] = -ji[r][c];
+                }
+            }
+            for (int r = 0; r < 2; r++) {
+                jz[r] = jp[r][0] * tij[0] + jp[r][1] * tij[1] + jp[r][2] * tij[2];
+            }
+            float w[2] = {a->weight[e * 2], a->weight[e * 2 + 1]};
+            size_t bpose[2] = {i, j};
+            float (*bjac[2])[6] = {ji, jjm};
+            for (int x = 0; x < 2; x++) {
+                if (bpose[x] < t0) {
+                    continue;
+                }
+                float (*ja)[6] = bjac[x];
+                size_t sa = 6 * (bpose[x] - t0);
+                for (int r = 0; r < 6; r++) {
+                    vv[sa + r] += ja[0][r] * w[0] * res[0] + ja[1][r] * w[1] * res[1];
+                    em[(sa + r) * np + k] += ja[0][r] * w[0] * jz[0] + ja[1][r] * w[1] * jz[1];
+                }
+                for (int z = 0; z < 2; z++) {
+                    if (bpose[z] < t0) {
+                        continue;
+                    }
+                    float (*jb)[6] = bjac[z];
+                    size_t sb = 6 * (bpose[z] - t0);
+                    for (int r = 0; r < 6; r++) {
+                        for (int c = 0; c < 6; c++) {
+                            bm[(sa + r) * dim + sb + c] += ja[0][r] * w[0] * jb[0][c] + ja[1][r] * w[1] * jb[1][c];
+                        }
+                    }
+                }
+            }
+            cv[k] += jz[0] * w[0] * jz[0] + jz[1] * w[1] * jz[1];
+            wv[k] += jz[0] * w[0] * res[0] + jz[1] * w[1] * res[1];
+        }
+        for (size_t k = 0; k < np; k++) {
+            float den = cv[k] + a->lmbda;
+            if (!(den != 0.0f && ba_finite(den))) {
+                return 2;
+            }
+            q[k] = 1.0f / den;
+        }
+        for (size_t r = 0; r < dim; r++) {
+            for (size_t c = 0; c < dim; c++) {
+                float acc = 0.0f;
+                for (size_t k = 0; k < np; k++) {
+                    acc += em[r * np + k] * q[k] * em[c * np + k];
+                }
+                bm[r * dim + c] -= acc;
+            }
+            float acc = 0.0f;
+            for (size_t k = 0; k < np; k++) {
+                acc += em[r * np + k] * q[k] * wv[k];
+            }
+            y[r] = vv[r] - acc;
+        }
+        for (size_t r = 0; r < dim; r++) {
+            bm[r * dim + r] += a->ep + a->lmbda * bm[r * dim + r];
+        }
+        for (size_t jc = 0; jc < dim; jc++) {
+            float dj = bm[jc * dim + jc];
+            for (size_t k = 0; k < jc; k++) {
+                dj -= bm[jc * dim + k] * bm[jc * dim + k] * bm[k * dim + k];
+            }
+            if (!(dj > 0.0f && ba_finite(dj))) {
+                return 3;
+            }
+            bm[jc * dim + jc] = dj;
+            for (size_t r = jc + 1; r < dim; r++) {
+                float v = bm[r * dim + jc];
+                for (size_t k = 0; k < jc; k++) {
+                    v -= bm[r * dim + k] * bm[jc * dim + k] * bm[k * dim + k];
+                }
+                bm[r * dim + jc] = v / dj;
+            }
+        }
+        for (size_t r = 0; r < dim; r++) {
+            for (size_t k = 0; k < r; k++) {
+                y[r] -= bm[r * dim + k] * y[k];
+            }
+        }
+        for (size_t r = 0; r < dim; r++) {
+            y[r] /= bm[r * dim + r];
+        }
+        for (size_t r = dim; r-- > 0;) {
+            for (size_t k = r + 1; k < dim; k++) {
+                y[r] -= bm[k * dim + r] * y[k];
+            }
+        }
+        for (size_t k = 0; k < np; k++) {
+            float acc = 0.0f;
+            for (size_t r = 0; r < dim; r++) {
+                acc += em[r * np + k] * y[r];
+            }
+            dz[k] = q[k] * (wv[k] - acc);
+        }
+        for (size_t r = 0; r < dim; r++) {
+            if (!ba_finite(y[r])) {
+                return 4;
+            }
+        }
+        for (size_t k = 0; k < np; k++) {
+            if (!ba_finite(dz[k])) {
+                return 4;
+            }
+        }
+        for (size_t x = 0; x < nv; x++) {
+            float dt[3], dq[4], rm[3][3], rt[3], qn[4], qm[4];
+            ba_se3_exp(y + 6 * x, dt, dq);
+            ba_quat_to_rot(dq, rm);
+            size_t n = t0 + x;
+            ba_mat_vec((const float (*)[3])rm, tp + n * 7, rt);
+            ba_quat_mul(dq, tp + n * 7 + 3, qm);
+            ba_normalised(qm, qn);
+            for (int c = 0; c < 3; c++) {
+                tp[n * 7 + c] = rt[c] + dt[c];
+            }
+            memcpy(tp + n * 7 + 3, qn, sizeof qn);
+        }
+        for (size_t k = 0; k < np; k++) {
+            float v = xp[k * 3 + 2] + dz[k];
+            xp[k * 3 + 2] = v > 0.001f ? v : 0.001f;
+        }
+        for (size_t i = 0; i < 7 * (size_t)n_poses; i++) {
+            if (!ba_finite(tp[i])) {
+                return 4;
+            }
+        }
+        for (size_t i = 0; i < 3 * (size_t)np; i++) {
+            if (!ba_finite(xp[i])) {
+                return 4;
+            }
+        }
+    }
+    return 0;
+}
+
+void gapc_bundle_adjust_f32(void *args)
+{
+    const gapc_bundle_adjust_f32_args_t *a = (const gapc_bundle_adjust_f32_args_t *)args;
+    if (pi_core_id() != 0) {
+        return;
+    }
+    int st = ba_run(a);
+    if (a->status) {
+        *a->status = st;
+    }
+}

@@ -21,6 +21,7 @@
 // Sizes are u32 in the argument structs and become indices as usize.
 const _: () = assert!(usize::BITS >= 32);
 
+pub mod bundle;
 mod check;
 pub mod convert;
 pub mod datamove;
@@ -40,6 +41,7 @@ pub use split::{team, Split};
 /// types, the machine, splits, errors and the parameter structs. The
 /// scalar numerics stay in [`numerics`] (their names are not kernels').
 pub mod prelude {
+    pub use crate::bundle::{bundle_adjust_f32, BundleAdjustF32};
     pub use crate::convert::{convert, Convert, Cvt};
     pub use crate::datamove::{copy_nd, CopyNd};
     pub use crate::error::{Error, Level};

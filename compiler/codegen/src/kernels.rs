@@ -163,7 +163,7 @@ fn helper(
         bstride: 0,
     }
 }
-fn array(name: &'static str, values: &[u64]) -> Field {
+pub(crate) fn array(name: &'static str, values: &[u64]) -> Field {
     let v: Vec<String> = values.iter().map(|x| x.to_string()).collect();
     Field {
         name,
@@ -257,7 +257,7 @@ fn linear_numbers(numbers: Option<&Numbers>, k: &Kernel) -> Result<(i32, i32, i3
 }
 
 /// A C float literal that is exact: the bits through `gapc_f32_from_bits`.
-fn f32_bits(name: &'static str, v: f32) -> Field {
+pub(crate) fn f32_bits(name: &'static str, v: f32) -> Field {
     Field {
         name,
         kind: "f32",
@@ -977,6 +977,7 @@ fn map(
         }
         KernelKind::ClusterGatherF16 => gather(p, g, k, op, c)?,
         KernelKind::ClusterPatchCorrF16 => crate::kernels_custom::patch_corr(p, g, k, op, c)?,
+        KernelKind::ClusterBundleAdjustF32 => crate::kernels_custom::bundle_adjust(p, k, op, c)?,
         KernelKind::ClusterScatterF16 => {
             let Some(Op::ScatterElements { axis, reduction }) = op else {
                 return Err(format!("{op_name} on the scatter kernel"));

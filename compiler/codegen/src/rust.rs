@@ -444,6 +444,24 @@ fn kernel_rs(p: &Program, k: &Kernel, call: &KernelCall) -> KernelRs {
         shift: call.ne16_shift.clone(),
     };
     let calls: Result<Vec<CallRs>, String> = match call.call {
+        // gapc-rt's BundleAdjust leaves its results in the scratch; two
+        // copies move them to the outputs (runtime-c writes them directly).
+        "fork" if call.args_type == "gapc_bundle_adjust_f32_args_t" => {
+            crate::kernels_custom::bundle_adjust_rs_copies(&call.fields).and_then(|copies| {
+                let mut v = vec![translate(p, k, call, &call.fields, 1, &mut r.table)?];
+                for f in &copies {
+                    v.push(translate(
+                        p,
+                        k,
+                        &crate::kernels_custom::copy_call(),
+                        f,
+                        1,
+                        &mut r.table,
+                    )?);
+                }
+                Ok(v)
+            })
+        }
         "ne16" | "fork" => {
             translate(p, k, call, &call.fields, call.batch, &mut r.table).map(|c| vec![c])
         }
@@ -551,6 +569,7 @@ fn translate(
         "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
         "gapc_scatter_elements_f16_args_t" => ("ScatterElementsF16", "scatter_elements_f16", "y"),
         "gapc_patchcorr_f16_args_t" => ("PatchCorrF16", "patchcorr_f16", "y"),
+        "gapc_bundle_adjust_f32_args_t" => ("BundleAdjustF32", "bundle_adjust_f32", "scratch"),
         other => return Err(format!("no gapc-rt mapping for {other}")),
     };
     let out = span_of(p, k, need(out_name)?, batch)?;
@@ -829,6 +848,26 @@ fn translate(
             };
             fields.push(field("kind", "lit", kind));
         }
+        "BundleAdjustF32" => {
+            for n in [
+                "poses",
+                "patches",
+                "intrinsics",
+                "target",
+                "weight",
+                "ii",
+                "jj",
+                "kk",
+            ] {
+                fields.push(slice(n, must(slot(n, false)?, n)?));
+            }
+            ints(
+                &["n_poses", "n_patches", "edges", "t0", "iterations"],
+                &mut fields,
+            )?;
+            fields.push(field("lmbda", "f32", val("lmbda")?));
+            fields.push(field("ep", "f32", val("ep")?));
+        }
         "PatchCorrF16" => {
             for n in ["gmap", "fmap", "coords", "kk", "jj"] {
                 fields.push(slice(n, must(slot(n, false)?, n)?));
@@ -848,7 +887,7 @@ fn translate(
         ins,
         out,
         fields,
-        returns_bad: matches!(entry, "gather_rows" | "patchcorr_f16"),
+        returns_bad: matches!(entry, "gather_rows" | "patchcorr_f16" | "bundle_adjust_f32"),
     })
 }
 

@@ -163,6 +163,9 @@ pub fn kernel_cycles(kind: KernelKind, op: &Op, prec: ExecPrecision, w: &Work, t
         }
         // fmap is read in place from L2 (a frame map does not fit L1): one
         // L2 load per MAC; the simulator charges the actual residences.
+        KernelKind::ClusterBundleAdjustF32 => {
+            gapc_program::kernel_cost::bundle_adjust_cycles(t, w.macs) + sync
+        }
         KernelKind::ClusterPatchCorrF16 => {
             gapc_program::kernel_cost::patch_corr_cycles(t, w.macs, w.out_elems, w.macs, cores)
                 + sync
@@ -231,6 +234,27 @@ pub fn whole_work(g: &Graph, n: NodeId) -> Work {
                 out_elems,
                 macs: out.first().copied().unwrap_or(0) * 9 * taps * taps * ch,
                 k: ch,
+                ..Work::default()
+            }
+        }
+        Op::BundleAdjust { t0, iterations, .. } => {
+            // cout = unknowns 6·(N − t0), cin = patches, k = edges; `macs`
+            // counts f32 operations (gapc_program::kernel_cost).
+            let poses = in_dims(g, n, 0).first().copied().unwrap_or(0);
+            let patches = in_dims(g, n, 1).first().copied().unwrap_or(0);
+            let edges = in_dims(g, n, 3).first().copied().unwrap_or(0);
+            let dim = 6 * poses.saturating_sub(*t0 as u64);
+            Work {
+                out_elems,
+                macs: gapc_program::kernel_cost::bundle_adjust_flops(
+                    edges,
+                    dim,
+                    patches,
+                    *iterations as u64,
+                ),
+                cout: dim,
+                cin: patches,
+                k: edges,
                 ..Work::default()
             }
         }

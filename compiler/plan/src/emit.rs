@@ -771,7 +771,7 @@ impl<'a> Emitter<'a> {
             for (i, o) in m.operands.iter().enumerate() {
                 let load = match o.slicing {
                     Slicing::ChanResident => o.access != Access::Write,
-                    Slicing::Whole => ci == 0,
+                    Slicing::Whole => ci == 0 && o.access != Access::Write,
                     Slicing::Stream { .. } => false,
                 };
                 if !load {
@@ -972,9 +972,12 @@ impl<'a> Emitter<'a> {
                     }
                 }
             }
-            // Resident outputs (scatter accumulators) go back per channel tile.
+            // Resident outputs (scatter accumulators, BundleAdjust's whole
+            // outputs) go back per channel tile.
             for (i, o) in m.operands.iter().enumerate() {
-                if o.access == Access::Write && matches!(o.slicing, Slicing::ChanResident) {
+                let resident = matches!(o.slicing, Slicing::ChanResident)
+                    || (matches!(o.slicing, Slicing::Whole) && ci + 1 == nc);
+                if o.access == Access::Write && resident {
                     self.store_resident(
                         o,
                         home_bufs[i],

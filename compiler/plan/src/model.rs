@@ -298,6 +298,11 @@ pub fn scratch_bytes(m: &LayerModel, _t: Tile) -> u64 {
             };
             2 * m.work.k * cores * (m.prec.storage().size_bytes() as u64)
         }
+        KernelKind::ClusterBundleAdjustF32 => {
+            let rows = |i: usize| m.operands.get(i).and_then(|o| o.dims.first().copied());
+            let (poses, patches) = (rows(0).unwrap_or(0), rows(1).unwrap_or(0));
+            4 * gapc_program::kernel_cost::bundle_adjust_scratch_floats(m.work.cout, poses, patches)
+        }
         _ => 0,
     }
 }
@@ -533,6 +538,27 @@ pub fn build(
             }
             operands.push(out_opnd(Slicing::ChanResident));
             work.out_elems = ud.iter().product();
+        }
+        Op::BundleAdjust { .. } => {
+            // One job: every input and both outputs whole (small: poses,
+            // patches, edges), work arrays in the scratch buffer.
+            iter_dims = vec![1];
+            rows_axis = 0;
+            for (i, inp) in node.inputs.iter().enumerate() {
+                if let Some(v) = *inp {
+                    operands.push(value_opnd(i, v, Slicing::Whole));
+                }
+            }
+            for (i, &o) in node.outputs.iter().enumerate() {
+                operands.push(Opnd {
+                    role: OperandRole::Output(i as u32),
+                    access: Access::Write,
+                    source: Source::Value(o),
+                    dims: crate::place::value_dims(g, o),
+                    dtype: precs.storage(g, o),
+                    slicing: Slicing::Whole,
+                });
+            }
         }
         op => {
             // Row-wise family: tile along the first axis of extent > 1 that the

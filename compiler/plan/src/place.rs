@@ -139,6 +139,7 @@ pub fn cluster_kernel(op: &Op, prec: ExecPrecision) -> KernelKind {
         Op::Gather { .. } if !int8 => KernelKind::ClusterGatherF16,
         Op::ScatterElements { .. } if !int8 => KernelKind::ClusterScatterF16,
         Op::PatchCorr { .. } if prec == ExecPrecision::Fp16 => KernelKind::ClusterPatchCorrF16,
+        Op::BundleAdjust { .. } if f32_ => KernelKind::ClusterBundleAdjustF32,
         Op::Cast { .. } => KernelKind::Convert,
         Op::Transpose { .. }
         | Op::Concat { .. }

@@ -41,3 +41,40 @@ pub fn patch_corr_cycles(t: &Target, macs: u64, outs: u64, l2_loads: u64, cores:
     .ceil() as u64;
     mix_cycles(t, macs, PATCHCORR_MAC, cores) + mix_cycles(t, outs, PATCHCORR_BLEND, cores) + stall
 }
+
+/// f32 operations of one BundleAdjust edge with both poses optimised,
+/// counted from gapc-numerics' `bundle.rs` edge loop: two quaternion
+/// rotations (≈ 110 incl. rsqrt), R_ij/t_ij/P (≈ 90), residual and J_π (≈ 20),
+/// J_i/J_j/J_d (≈ 170), v/E/C/w (≈ 180) and the four 6×6 blocks of B (1,152).
+pub const BUNDLE_EDGE_FLOPS: u64 = 1_750;
+/// One f32 operation of the BundleAdjust kernel: one load/store or index
+/// instruction beside each FPU instruction.
+pub const BUNDLE_FLOP: (f64, f64) = (1.0, 1.0);
+
+/// f32 words of BundleAdjust's scratch with `dim = 6·(poses − t0)` unknowns
+/// and `patches` depths: S/B (dim²), E (dim·patches), C, w, Q, Δd (patches
+/// each), v and y (dim each), then room for the results (7·poses +
+/// 3·patches; gapc-rt leaves them there, runtime-c does not use it).
+pub fn bundle_adjust_scratch_floats(dim: u64, poses: u64, patches: u64) -> u64 {
+    dim * dim + dim * patches + 4 * patches + 2 * dim + 7 * poses + 3 * patches
+}
+
+/// f32 operations of a BundleAdjust call: per iteration the edges, the
+/// Schur complement (3·dim²·patches), y (3·dim·patches), LDLᵀ (≈ dim³/2·3),
+/// the two triangular solves (2·dim²), Δd (2·dim·patches) and the pose
+/// updates (≈ 150 per pose).
+pub fn bundle_adjust_flops(edges: u64, dim: u64, patches: u64, iterations: u64) -> u64 {
+    let per = edges * BUNDLE_EDGE_FLOPS
+        + 3 * dim * dim * patches
+        + 5 * dim * patches
+        + 3 * dim * dim * dim / 2
+        + 2 * dim * dim
+        + 150 * dim / 6;
+    per * iterations
+}
+
+/// Modeled cycles: the kernel runs on one core (its phases depend on each
+/// other), so FPU sharing does not apply.
+pub fn bundle_adjust_cycles(t: &Target, flops: u64) -> u64 {
+    mix_cycles(t, flops, BUNDLE_FLOP, 1)
+}

@@ -183,6 +183,8 @@ pub enum KernelKind {
     ClusterElementwiseF32,
     /// ai.gapc PatchCorr in fp16 (f32 coords), edges split over the cores.
     ClusterPatchCorrF16,
+    /// ai.gapc BundleAdjust in f32 on the cluster FPU, one job on core 0.
+    ClusterBundleAdjustF32,
 }
 
 impl KernelKind {
@@ -212,6 +214,7 @@ impl KernelKind {
             KernelKind::Convert => "Convert",
             KernelKind::ClusterElementwiseF32 => "ClusterElementwiseF32",
             KernelKind::ClusterPatchCorrF16 => "ClusterPatchCorrF16",
+            KernelKind::ClusterBundleAdjustF32 => "ClusterBundleAdjustF32",
         }
     }
 

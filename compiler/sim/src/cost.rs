@@ -221,6 +221,9 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
         KernelKind::ClusterPatchCorrF16 => {
             gapc_program::kernel_cost::patch_corr_cycles(t, k.macs, out, 0, cores)
         }
+        KernelKind::ClusterBundleAdjustF32 => {
+            gapc_program::kernel_cost::bundle_adjust_cycles(t, k.macs)
+        }
         // NE16 kinds never reach here (engine checked by validate_program).
         KernelKind::Ne16Conv3x3
         | KernelKind::Ne16Depthwise3x3
