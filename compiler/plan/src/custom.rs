@@ -20,8 +20,13 @@ pub fn check(
     opts: &PlanOptions,
 ) -> Result<(), PlanError> {
     let l2 = opts.l2_usable.unwrap_or(target.l2_usable_bytes());
+    let l1 = opts.l1_usable.unwrap_or(target.l1_usable_bytes());
     for &n in g.order() {
         let node = g.node(n);
+        if let Op::BundleAdjust { t0, .. } = node.op {
+            bundle_adjust(g, n, t0, l1)?;
+            continue;
+        }
         let Op::PatchCorr { radius } = node.op else {
             continue;
         };
@@ -53,6 +58,46 @@ pub fn check(
                 ),
             });
         }
+    }
+    Ok(())
+}
+
+/// Largest optimised pose count of the BundleAdjust kernels (gapc-numerics,
+/// runtime-c, gapc-rt).
+const BUNDLE_MAX_FREE_POSES: u64 = 16;
+
+/// BundleAdjust runs as one job with its work arrays (the Schur system and
+/// the pose-depth block E) in L1.
+fn bundle_adjust(g: &Graph, n: gapc_ir::NodeId, t0: usize, l1: u64) -> Result<(), PlanError> {
+    let node = g.node(n);
+    let rows = |i: usize| {
+        node.input(i)
+            .map(|v| value_dims(g, v))
+            .and_then(|d| d.first().copied())
+            .unwrap_or(0)
+    };
+    let (poses, patches) = (rows(0), rows(1));
+    let free = poses.saturating_sub(t0 as u64);
+    if free > BUNDLE_MAX_FREE_POSES {
+        return Err(PlanError::Unsupported {
+            layer: g.describe_node(n),
+            why: format!(
+                "BundleAdjust optimises {free} poses (poses {poses}, t0 {t0}); the kernel takes at most {BUNDLE_MAX_FREE_POSES}"
+            ),
+        });
+    }
+    let dim = 6 * free;
+    let needed = 4 * gapc_program::kernel_cost::bundle_adjust_scratch_floats(dim, poses, patches);
+    if needed > l1 {
+        return Err(PlanError::Unsupported {
+            layer: g.describe_node(n),
+            why: format!(
+                "BundleAdjust runs as one job with its work arrays in L1: {dim} pose unknowns and \
+                 {patches} patches need {needed} bytes, {l1} available (short by {}); help: fewer \
+                 patches or poses per call",
+                needed - l1
+            ),
+        });
     }
     Ok(())
 }
