@@ -350,3 +350,68 @@ fn patchcorr_too_big_for_l2_is_a_clear_error() {
     );
     assert!(!target.exists(), "an output directory was written");
 }
+
+/// The committed BundleAdjust instance (7 poses, 28 patches, 88 edges) in
+/// f32 on the cluster: two outputs, verified bit-exact in C and Rust.
+#[test]
+fn bundleadjust_verifies_bit_exact() {
+    let d = repo().join("models/data/bundleadjust/test.npz");
+    let d = d.to_str().unwrap();
+    let s = compile_verify(
+        "models/onnx/bundleadjust.onnx",
+        &[
+            "--dim",
+            "edges=88",
+            "--dim",
+            "patches=28",
+            "--dim",
+            "poses=7",
+            "--calib",
+            d,
+            "--verify-input",
+            d,
+        ],
+    );
+    let line = verified_line(&s);
+    assert!(
+        line.contains("2 outputs") && line.contains("(532 bytes)"),
+        "{line}"
+    );
+}
+
+/// BundleAdjust whose work arrays do not fit the usable L1 is refused before
+/// planning with the bytes and the shortfall, and nothing is written.
+#[test]
+fn bundleadjust_too_big_for_l1_is_a_clear_error() {
+    let out = tempfile::tempdir().unwrap();
+    let target = out.path().join("ba");
+    let d = repo().join("models/data/bundleadjust/test.npz");
+    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+        .arg("compile")
+        .arg(repo().join("models/onnx/bundleadjust.onnx"))
+        .arg("-o")
+        .arg(&target)
+        .args([
+            "--dim",
+            "edges=88",
+            "--dim",
+            "patches=28",
+            "--dim",
+            "poses=7",
+            "--l1-usable",
+            "8000",
+            "--calib",
+        ])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{stderr}");
+    // 36 unknowns, 28 patches: 36² + 36·28 + 4·28 + 2·36 + 7·7 + 3·28 = 2,621 words.
+    assert!(
+        stderr.contains("BundleAdjust runs as one job with its work arrays in L1")
+            && stderr.contains("need 10484 bytes, 8000 available (short by 2484)"),
+        "{stderr}"
+    );
+    assert!(!target.exists(), "an output directory was written");
+}
