@@ -534,6 +534,53 @@ TEST(patchcorr_hand_and_direct)
     }
 }
 
+/* BundleAdjust: a synthetic 4-pose window (t0 = 1) gives the same bytes
+ * outside a fork and on 8 cores (core 0 computes), keeps pose 0, moves the
+ * free poses and depths, and reports a bad index as status 1. */
+TEST(bundle_adjust_runs_on_core0)
+{
+    enum { BA_N = 4, BA_P = 6, BA_E = 24 };
+    float poses[BA_N * 7], patches[BA_P * 3], intr[4] = {64.875f, 64.875f, 43.125f, 32.375f};
+    float target[BA_E * 2], weight[BA_E * 2], out_a[BA_N * 7 + BA_P * 3], out_b[BA_N * 7 + BA_P * 3];
+    int32_t ii[BA_E], jj[BA_E], kk[BA_E];
+    static float scratch[24 * 24 + 24 * BA_P + 4 * BA_P + 48 + 7 * BA_N + 3 * BA_P];
+    for (int n = 0; n < BA_N; n++) {
+        for (int c = 0; c < 3; c++) poses[n * 7 + c] = (float)lcg_range(-100, 100) / 1000.0f;
+        for (int c = 3; c < 6; c++) poses[n * 7 + c] = (float)lcg_range(-20, 20) / 1000.0f;
+        poses[n * 7 + 6] = 1.0f;
+    }
+    for (int k = 0; k < BA_P; k++) {
+        patches[k * 3] = (float)lcg_range(5, 80);
+        patches[k * 3 + 1] = (float)lcg_range(5, 60);
+        patches[k * 3 + 2] = (float)lcg_range(200, 1000) / 1000.0f;
+    }
+    for (int e = 0; e < BA_E; e++) {
+        ii[e] = e % BA_N;
+        jj[e] = (e * 3 + 1) % BA_N;
+        kk[e] = e % BA_P;
+        target[e * 2] = patches[kk[e] * 3] + (float)lcg_range(-100, 100) / 100.0f;
+        target[e * 2 + 1] = patches[kk[e] * 3 + 1] + (float)lcg_range(-100, 100) / 100.0f;
+        weight[e * 2] = weight[e * 2 + 1] = 0.5f;
+    }
+    int st = -1;
+    gapc_bundle_adjust_f32_args_t a = {poses, patches, intr, target, weight, ii, jj, kk, out_a, out_a + BA_N * 7,
+                                       scratch, BA_N, BA_P, BA_E, 1, 2, 1e-4f, 1e-4f, &st};
+    gapc_bundle_adjust_f32(&a);
+    CHECK_EQ_INT(st, 0);
+    a.poses_out = out_b;
+    a.patches_out = out_b + BA_N * 7;
+    st = -1;
+    pi_cl_team_fork(8, gapc_bundle_adjust_f32, &a);
+    CHECK_EQ_INT(st, 0);
+    CHECK(memcmp(out_a, out_b, sizeof out_a) == 0);
+    CHECK(memcmp(out_a, poses, 7 * sizeof(float)) == 0);
+    CHECK(memcmp(out_a + 7, poses + 7, 7 * sizeof(float)) != 0);
+    CHECK(out_a[BA_N * 7 + 2] != patches[2]);
+    kk[3] = BA_P;
+    pi_cl_team_fork(8, gapc_bundle_adjust_f32, &a);
+    CHECK_EQ_INT(st, 1);
+}
+
 int main(void)
 {
     RUN(conv3x3_on_4x4_hand_computed);
@@ -549,6 +596,7 @@ int main(void)
     RUN(fc_f16_matches_linear);
     RUN(gather_and_scatter_rows);
     RUN(patchcorr_hand_and_direct);
+    RUN(bundle_adjust_runs_on_core0);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

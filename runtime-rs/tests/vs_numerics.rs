@@ -599,3 +599,101 @@ fn patchcorr_equals_numerics() {
         }
     }
 }
+
+/// BundleAdjust: gapc-rt's kernel (results at the end of its scratch) equals
+/// gapc-numerics' `bundle_adjust_f32` bit for bit on a synthetic window:
+/// 5 poses (t0 = 1), 12 patches, 60 edges, targets = projections + noise.
+#[test]
+fn bundle_adjust_equals_numerics() {
+    use gapc_numerics::bundle::{bundle_adjust_f32, BundleDims};
+    use gapc_rt::bundle::{
+        bundle_adjust_f32 as rt_ba, bundle_adjust_scratch_words, BundleAdjustF32,
+    };
+    use gapc_rt::split::Split;
+    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let mut u = |lo: f32, hi: f32| lo + (hi - lo) * (rng.u32() as f32 / u32::MAX as f32);
+    let (n, p, e) = (5usize, 12usize, 60usize);
+    let mut poses = Vec::new();
+    for _ in 0..n {
+        let q = [u(-0.02, 0.02), u(-0.02, 0.02), u(-0.02, 0.02), 1.0];
+        poses.extend([u(-0.1, 0.1), u(-0.1, 0.1), u(-0.1, 0.1)]);
+        poses.extend(q);
+    }
+    let mut patches = Vec::new();
+    for _ in 0..p {
+        patches.extend([u(5.0, 80.0), u(5.0, 60.0), u(0.2, 1.0)]);
+    }
+    let intr = [64.875f32, 64.875, 43.125, 32.375];
+    let (mut ii, mut jj, mut kk, mut target, mut weight) = (vec![], vec![], vec![], vec![], vec![]);
+    for x in 0..e {
+        ii.push(x % n);
+        jj.push((x * 7 + 1) % n);
+        let k = (x * 5) % p;
+        kk.push(k);
+        target.extend([
+            patches[3 * k] + u(-1.0, 1.0),
+            patches[3 * k + 1] + u(-1.0, 1.0),
+        ]);
+        weight.extend([u(0.1, 1.0), u(0.1, 1.0)]);
+    }
+    let d = BundleDims {
+        poses: n,
+        patches: p,
+        edges: e,
+        t0: 1,
+        iterations: 2,
+        lmbda: 1e-4,
+        ep: 1e-4,
+    };
+    let (tp, xp) =
+        bundle_adjust_f32(&d, &poses, &patches, &intr, &target, &weight, &ii, &jj, &kk).unwrap();
+    let f = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let i = |v: &[usize]| {
+        v.iter()
+            .flat_map(|&x| (x as i32).to_le_bytes())
+            .collect::<Vec<u8>>()
+    };
+    let (pb, xb, ib, tb, wb) = (f(&poses), f(&patches), f(&intr), f(&target), f(&weight));
+    let (iib, jjb, kkb) = (i(&ii), i(&jj), i(&kk));
+    let a = BundleAdjustF32 {
+        poses: &pb,
+        patches: &xb,
+        intrinsics: &ib,
+        target: &tb,
+        weight: &wb,
+        ii: &iib,
+        jj: &jjb,
+        kk: &kkb,
+        n_poses: n as u32,
+        n_patches: p as u32,
+        edges: e as u32,
+        t0: 1,
+        iterations: 2,
+        lmbda: 1e-4,
+        ep: 1e-4,
+    };
+    let words = bundle_adjust_scratch_words(n as u32, p as u32, 1);
+    for cores in [1u32, 8] {
+        let mut scratch = vec![0xAAu8; 4 * words];
+        for core in 0..cores {
+            assert_eq!(
+                rt_ba(
+                    &a,
+                    &mut scratch,
+                    Split {
+                        core,
+                        n_cores: cores
+                    }
+                )
+                .unwrap(),
+                0
+            );
+        }
+        let res = &scratch[4 * (words - 7 * n - 3 * p)..];
+        assert_eq!(&res[..28 * n], f(&tp).as_slice(), "poses, {cores} cores");
+        assert_eq!(&res[28 * n..], f(&xp).as_slice(), "patches, {cores} cores");
+    }
+    // The solve moved the free poses and the depths.
+    assert_ne!(tp[7..], poses[7..]);
+    assert_eq!(tp[..7], poses[..7], "pose 0 is fixed");
+}
