@@ -4,7 +4,7 @@
 
 use crate::{place::value_dims, PlanError, PlanOptions};
 use gapc_ir::{Graph, Op};
-use gapc_program::Precisions;
+use gapc_program::{ExecPrecision, Precisions};
 use gapc_target::Target;
 
 /// Largest PatchCorr radius the kernels take (gapc-numerics, runtime-c, gapc-rt).
@@ -23,6 +23,21 @@ pub fn check(
     let l1 = opts.l1_usable.unwrap_or(target.l1_usable_bytes());
     for &n in g.order() {
         let node = g.node(n);
+        let (want, what) = match node.op {
+            Op::BundleAdjust { .. } => (ExecPrecision::F32, "f32"),
+            Op::PatchCorr { .. } => (ExecPrecision::Fp16, "fp16"),
+            _ => continue,
+        };
+        if precisions.exec(n) != want {
+            return Err(PlanError::Unsupported {
+                layer: g.describe_node(n),
+                why: format!(
+                    "{} has only an {what} kernel, {} requested (docs/quantization.md)",
+                    node.op.name(),
+                    precisions.exec(n)
+                ),
+            });
+        }
         if let Op::BundleAdjust { t0, .. } = node.op {
             bundle_adjust(g, n, t0, l1)?;
             continue;
