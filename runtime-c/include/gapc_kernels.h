@@ -310,8 +310,11 @@ void gapc_convert(void *args);
  * integer taps around floor(coords) (f32, channels ascending, 0 outside the
  * map), blended bilinearly in f32 and rounded once to f16:
  * y[e][dy][dx][p]. Splits edges; an index out of range writes zeros for its
- * edge and sets *bad_index (if not NULL). radius <= GAPC_PATCHCORR_MAX_RADIUS. */
+ * edge and sets *bad_index (if not NULL). radius <= GAPC_PATCHCORR_MAX_RADIUS,
+ * channels <= GAPC_PATCHCORR_MAX_CHANNELS (each patch pixel's gmap column is
+ * copied to the core's stack once, so only fmap is read per MAC). */
 #define GAPC_PATCHCORR_MAX_RADIUS 7
+#define GAPC_PATCHCORR_MAX_CHANNELS 128
 typedef struct {
     const gapc_f16_t *gmap;  /* [patches][channels][3][3] */
     const gapc_f16_t *fmap;  /* [frames][channels][height][width] */

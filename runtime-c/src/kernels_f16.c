@@ -240,7 +240,7 @@ static int32_t patchcorr_floor(float c, float *frac)
     return t;
 }
 
-/* row[a] = dot(gmap column, fmap[.., yy, x0 + a - r]) for a < taps (0 outside). */
+/* row[a] = dot(g[0..channels), fmap[.., yy, x0 + a - r]) for a < taps (0 outside). */
 static void patchcorr_row(const gapc_patchcorr_f16_args_t *a, const gapc_f16_t *g, const gapc_f16_t *f,
                           int64_t yy, int64_t x0, uint32_t taps, float *row)
 {
@@ -251,7 +251,7 @@ static void patchcorr_row(const gapc_patchcorr_f16_args_t *a, const gapc_f16_t *
         if (yy >= 0 && yy < (int64_t)a->height && xx >= 0 && xx < (int64_t)a->width) {
             const gapc_f16_t *fp = f + (size_t)yy * a->width + (size_t)xx;
             for (uint32_t ch = 0; ch < a->channels; ch++) {
-                acc = acc + gapc_f16_to_f32(g[(size_t)ch * 9]) * gapc_f16_to_f32(fp[(size_t)ch * plane]);
+                acc = acc + gapc_f16_to_f32(g[ch]) * gapc_f16_to_f32(fp[(size_t)ch * plane]);
             }
         }
         row[t] = acc;
@@ -261,7 +261,7 @@ static void patchcorr_row(const gapc_patchcorr_f16_args_t *a, const gapc_f16_t *
 void gapc_patchcorr_f16(void *args)
 {
     const gapc_patchcorr_f16_args_t *a = (const gapc_patchcorr_f16_args_t *)args;
-    if (a->radius > GAPC_PATCHCORR_MAX_RADIUS) {
+    if (a->radius > GAPC_PATCHCORR_MAX_RADIUS || a->channels > GAPC_PATCHCORR_MAX_CHANNELS) {
         if (a->bad_index) {
             *a->bad_index = 1;
         }
@@ -283,7 +283,11 @@ void gapc_patchcorr_f16(void *args)
         }
         const gapc_f16_t *f = a->fmap + (size_t)j * a->channels * a->height * a->width;
         for (uint32_t p = 0; p < 9; p++) {
-            const gapc_f16_t *g = a->gmap + (size_t)k * a->channels * 9 + p;
+            const gapc_f16_t *gsrc = a->gmap + (size_t)k * a->channels * 9 + p;
+            gapc_f16_t g[GAPC_PATCHCORR_MAX_CHANNELS];
+            for (uint32_t ch = 0; ch < a->channels; ch++) {
+                g[ch] = gsrc[(size_t)ch * 9];
+            }
             float ax, ay;
             int64_t x0 = patchcorr_floor(a->coords[(size_t)e * 18 + p], &ax);
             int64_t y0 = patchcorr_floor(a->coords[(size_t)e * 18 + 9 + p], &ay);

@@ -408,6 +408,9 @@ pub fn elementwise_f16(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Resul
 
 /// Largest PatchCorr radius (runtime-c `GAPC_PATCHCORR_MAX_RADIUS`).
 pub const PATCHCORR_MAX_RADIUS: u32 = 7;
+/// Largest PatchCorr channel count (runtime-c `GAPC_PATCHCORR_MAX_CHANNELS`):
+/// each patch pixel's gmap column is copied to the stack once.
+pub const PATCHCORR_MAX_CHANNELS: u32 = 128;
 
 /// ai.gapc PatchCorr in fp16 (runtime-c `gapc_patchcorr_f16_args_t`;
 /// docs/numerics.md "PatchCorr").
@@ -454,10 +457,10 @@ fn patchcorr_floor(c: f32) -> (i64, f32) {
 /// index writes zeros for its edge (returns `true`). Splits edges.
 pub fn patchcorr_f16(a: &PatchCorrF16<'_>, y: &mut [u8], split: Split) -> Result<bool, Error> {
     const K: &str = "patchcorr_f16";
-    if a.radius > PATCHCORR_MAX_RADIUS {
+    if a.radius > PATCHCORR_MAX_RADIUS || a.channels > PATCHCORR_MAX_CHANNELS {
         return Err(Error::Shape {
             kernel: K,
-            what: "radius exceeds PATCHCORR_MAX_RADIUS",
+            what: "radius or channels exceed PATCHCORR_MAX_RADIUS / _CHANNELS",
         });
     }
     let n = 2 * a.radius as usize + 1;
@@ -497,15 +500,15 @@ pub fn patchcorr_f16(a: &PatchCorrF16<'_>, y: &mut [u8], split: Split) -> Result
     let g16 = |i: usize| f16_to_f32(F16::load(a.gmap, i).unwrap_or(F16(0)));
     let f16v = |i: usize| f16_to_f32(F16::load(a.fmap, i).unwrap_or(F16(0)));
     let (h, w, r) = (i64::from(a.height), i64::from(a.width), i64::from(a.radius));
-    // row[t] = dot(gmap column at gbase, fmap[fbase + (yy, x0 + t − r)]).
-    let row = |gbase: usize, fbase: usize, yy: i64, x0: i64, out: &mut [f32]| {
+    // row[t] = dot(g, fmap[fbase + (yy, x0 + t − r)]) with the copied gmap column g.
+    let row = |g: &[f32], fbase: usize, yy: i64, x0: i64, out: &mut [f32]| {
         for (t, o) in out.iter_mut().enumerate() {
             let xx = x0 + t as i64 - r;
             let mut acc = 0.0f32;
             if (0..h).contains(&yy) && (0..w).contains(&xx) {
                 let off = fbase + yy as usize * a.width as usize + xx as usize;
-                for ch in 0..a.channels as usize {
-                    acc += g16(gbase + ch * 9) * f16v(off + ch * plane);
+                for (ch, &gv) in g.iter().enumerate() {
+                    acc += gv * f16v(off + ch * plane);
                 }
             }
             *o = acc;
@@ -526,6 +529,12 @@ pub fn patchcorr_f16(a: &PatchCorrF16<'_>, y: &mut [u8], split: Split) -> Result
         let fbase = j as usize * per_frame;
         for p in 0..9 {
             let gbase = k as usize * per_patch + p;
+            let mut gcol = [0f32; PATCHCORR_MAX_CHANNELS as usize];
+            let g = &mut gcol[..a.channels as usize];
+            for (ch, v) in g.iter_mut().enumerate() {
+                *v = g16(gbase + ch * 9);
+            }
+            let g = &*g;
             let (x0, ax) = patchcorr_floor(f32::load(a.coords, e * 18 + p).unwrap_or(0.0));
             let (y0, ay) = patchcorr_floor(f32::load(a.coords, e * 18 + 9 + p).unwrap_or(0.0));
             let w00 = (1.0 - ay) * (1.0 - ax);
@@ -534,9 +543,9 @@ pub fn patchcorr_f16(a: &PatchCorrF16<'_>, y: &mut [u8], split: Split) -> Result
             let w11 = ay * ax;
             let mut top = [0f32; 2 * PATCHCORR_MAX_RADIUS as usize + 2];
             let mut bot = top;
-            row(gbase, fbase, y0 - r, x0, &mut top[..taps]);
+            row(g, fbase, y0 - r, x0, &mut top[..taps]);
             for dy in 0..n {
-                row(gbase, fbase, y0 + dy as i64 + 1 - r, x0, &mut bot[..taps]);
+                row(g, fbase, y0 + dy as i64 + 1 - r, x0, &mut bot[..taps]);
                 for dx in 0..n {
                     let v = w00 * top[dx] + w01 * top[dx + 1] + w10 * bot[dx] + w11 * bot[dx + 1];
                     let _ = f16_from_f32(v).store(ye, (dy * n + dx) * 9 + p);

@@ -20,7 +20,7 @@ pub(crate) fn patch_corr(
     };
     let need =
         |role: OperandRole| operand(p, k, role).ok_or_else(|| format!("no {role:?} operand"));
-    let (gm, fm, co, kk, jj, y) = (
+    let (gm, fm, mut co, mut kk, mut jj, y) = (
         need(OperandRole::Input(0))?,
         need(OperandRole::Input(1))?,
         need(OperandRole::Input(2))?,
@@ -40,6 +40,28 @@ pub(crate) fn patch_corr(
     }
     let n = 2 * *radius as u64 + 1;
     let edges = *y.shape.first().ok_or("rank-0 output")?;
+    // A per-edge operand is either the tile's edges or whole (then read
+    // from the tile's first edge on); its inner dims must be `inner`.
+    let e0 = k.geometry.out_origin.first().copied().unwrap_or(0);
+    let edge_view = |o: &mut Op_, inner: &[u64]| -> bool {
+        let (Some((&rows, rest)), Some(&stride)) = (o.shape.split_first(), o.strides.first())
+        else {
+            return false;
+        };
+        if rest != inner || !flat(o) {
+            return false;
+        }
+        if rows == edges {
+            true
+        } else if rows >= e0 + edges {
+            o.offset += e0 * stride;
+            true
+        } else {
+            false
+        }
+    };
+    let views =
+        edge_view(&mut co, &[2, 3, 3]) && edge_view(&mut kk, &[]) && edge_view(&mut jj, &[]);
     if *radius > gapc_numerics::patchcorr::PATCHCORR_MAX_RADIUS {
         return Err(format!(
             "radius {radius} > {}",
@@ -53,18 +75,18 @@ pub(crate) fn patch_corr(
     {
         return Err("operands are not f16 maps, f32 coords, int32 indices, f16 output".into());
     }
-    if y.shape != [edges, n, n, 3, 3]
-        || co.shape != [edges, 2, 3, 3]
-        || kk.shape != [edges]
-        || jj.shape != [edges]
-        || ![&co, &kk, &jj, &y].iter().all(|o| flat(o))
-    {
+    if y.shape != [edges, n, n, 3, 3] || !flat(&y) || !views {
         return Err("coords/kk/jj/corr tiles do not cover the same contiguous edges".into());
     }
     let (&[patches, channels, _, _], &[frames, _, height, width]) = (gd.as_slice(), fd.as_slice())
     else {
         return Err("gmap/fmap are not rank 4".into());
     };
+    if channels > 128 {
+        return Err(format!(
+            "{channels} channels > 128 (GAPC_PATCHCORR_MAX_CHANNELS)"
+        ));
+    }
     c.call = "fork";
     c.args_type = "gapc_patchcorr_f16_args_t";
     c.entry = "gapc_patchcorr_f16";

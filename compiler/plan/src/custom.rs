@@ -9,6 +9,8 @@ use gapc_target::Target;
 
 /// Largest PatchCorr radius the kernels take (gapc-numerics, runtime-c, gapc-rt).
 const PATCHCORR_MAX_RADIUS: usize = 7;
+/// Largest PatchCorr channel count of runtime-c/gapc-rt (a gmap column on the core's stack).
+const PATCHCORR_MAX_CHANNELS: u64 = 128;
 
 /// PatchCorr reads data-dependent 8×8 windows of `fmap` for every edge, so
 /// `fmap` and `gmap` must stay resident in L2 for the whole layer (the edges
@@ -60,6 +62,15 @@ pub fn check(
             (d.iter().product::<u64>() * elem, d)
         };
         let ((gb, gd), (fb, fd)) = (bytes(0), bytes(1));
+        let channels = gd.get(1).copied().unwrap_or(0);
+        if channels > PATCHCORR_MAX_CHANNELS {
+            return Err(PlanError::Unsupported {
+                layer,
+                why: format!(
+                    "PatchCorr has {channels} channels; the kernels take at most {PATCHCORR_MAX_CHANNELS}"
+                ),
+            });
+        }
         let needed = gb + fb;
         if needed > l2 {
             return Err(PlanError::Unsupported {

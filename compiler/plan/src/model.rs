@@ -539,6 +539,29 @@ pub fn build(
             operands.push(out_opnd(Slicing::ChanResident));
             work.out_elems = ud.iter().product();
         }
+        Op::PatchCorr { .. } => {
+            // Edges are tiled: coords and corr follow the output's rows; gmap
+            // and fmap stay whole (data-dependent windows), and so do the small
+            // kk/jj (the L3 engine's 8 transfer ids allow 3 streamed operands).
+            rows_axis = 0;
+            let edge_rows = Slicing::Stream {
+                rows_axis: 0,
+                rows_halo: None,
+                cols_axis: None,
+                chan: false,
+            };
+            for (i, inp) in node.inputs.iter().enumerate() {
+                if let Some(v) = *inp {
+                    let s = if i == 2 {
+                        edge_rows.clone()
+                    } else {
+                        Slicing::Whole
+                    };
+                    operands.push(value_opnd(i, v, s));
+                }
+            }
+            operands.push(out_opnd(edge_rows));
+        }
         Op::BundleAdjust { .. } => {
             // One job: every input and both outputs whole (small: poses,
             // patches, edges), work arrays in the scratch buffer.

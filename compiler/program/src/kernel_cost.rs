@@ -7,8 +7,10 @@
 use gapc_target::Target;
 
 /// One PatchCorr dot-product MAC (`acc += f32(g)·f32(f)` of the contract):
-/// 2 halfword loads (gmap, fmap; channels are strided, no SIMD) on the
-/// integer pipeline, 2 `fcvt.s.h` + 1 `fmadd.s` on the shared FPU.
+/// 2 halfword loads (the stacked gmap column, fmap; channels are strided,
+/// no SIMD) on the integer pipeline, 2 `fcvt.s.h` + 1 `fmadd.s` on the
+/// shared FPU. (The column copy, one load + store per channel and patch
+/// pixel, is 1/(2R+2)² of this and not charged.)
 pub const PATCHCORR_MAC: (f64, f64) = (2.0, 3.0);
 /// One PatchCorr output: 4 tap reads + 1 store, 4 `fmul.s` + 3 `fadd.s` +
 /// 1 `fcvt.h.s`.

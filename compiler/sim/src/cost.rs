@@ -241,14 +241,23 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
         .filter(|o| !(patch_corr && matches!(o.role, OperandRole::Input(0 | 1))))
         .map(|o| o.elements() * o.dtype.size_bytes() as u64)
         .sum();
-    // PatchCorr's gmap/fmap are read with one halfword load per MAC each.
+    // PatchCorr reads fmap with one halfword load per MAC, gmap once per
+    // (edge, patch pixel, channel): the kernel copies each column first.
     let window_loads: u64 = if patch_corr {
+        let taps = first(k, OperandRole::Output(0))
+            .and_then(|o| o.shape.get(1))
+            .map(|&n| (n + 1) * (n + 1))
+            .unwrap_or(1)
+            .max(1);
         k.operands
             .iter()
             .filter(in_l2)
-            .filter(|o| matches!(o.role, OperandRole::Input(0 | 1)))
-            .count() as u64
-            * k.macs
+            .map(|o| match o.role {
+                OperandRole::Input(1) => k.macs,
+                OperandRole::Input(0) => k.macs / taps,
+                _ => 0,
+            })
+            .sum()
     } else {
         0
     };
