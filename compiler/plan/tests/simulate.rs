@@ -90,3 +90,57 @@ fn devo_update_passes_the_simulator_with_512mb_l3() {
     let g = load("devo_update", Some(47712));
     plan_and_simulate("devo_update", &g, &t, &large_l3());
 }
+
+/// The ai.gapc custom ops at their committed test dims: PatchCorr (fp16,
+/// edges tiled) and BundleAdjust (f32, one job, two outputs).
+#[test]
+fn custom_ops_pass_the_simulator_on_gap9() {
+    let t = Target::builtin("gap9").unwrap();
+    for (file, dims) in [
+        (
+            "patchcorr",
+            &[
+                ("edges", 24),
+                ("frames", 2),
+                ("height", 24),
+                ("width", 32),
+                ("patches", 12),
+            ][..],
+        ),
+        (
+            "bundleadjust",
+            &[("edges", 88), ("patches", 28), ("poses", 7)][..],
+        ),
+    ] {
+        let path = format!(
+            "{}/../../models/onnx/{file}.onnx",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
+            .unwrap()
+            .graph;
+        let opts = gapc_passes::CanonOptions {
+            dims: dims.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            layout: gapc_ir::Layout::Nhwc,
+            verify: true,
+        };
+        gapc_passes::canonicalize(&mut g, &opts, &mut |_, _| {}).unwrap();
+        let prog = plan_and_simulate(file, &g, &t, &PlanOptions::default());
+        let kinds: Vec<&str> = prog
+            .jobs
+            .values()
+            .filter_map(|j| match j {
+                gapc_program::Job::Kernel(k) => Some(k.kernel.name()),
+                _ => None,
+            })
+            .collect();
+        let want = if file == "patchcorr" {
+            "ClusterPatchCorrF16"
+        } else {
+            "ClusterBundleAdjustF32"
+        };
+        assert!(kinds.contains(&want), "{file}: {kinds:?}");
+        assert_eq!(prog.outputs.len(), if file == "patchcorr" { 1 } else { 2 });
+    }
+}

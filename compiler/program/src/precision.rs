@@ -171,7 +171,13 @@ impl Precisions {
             let st = if dt.is_float() {
                 g.uses(v)
                     .first()
-                    .map(|(n, _)| p.exec(*n).storage())
+                    .map(|&(n, slot)| {
+                        if g.node(n).op.keeps_f32_input(slot) {
+                            DType::F32
+                        } else {
+                            p.exec(n).storage()
+                        }
+                    })
                     .unwrap_or(DType::I8)
             } else {
                 integer_storage(dt)
