@@ -3,6 +3,9 @@
 //! poses `t0..n_poses` and every inverse depth. No allocation: the work
 //! arrays and the result live in the caller's scratch bytes.
 
+// Index loops on purpose: the code mirrors runtime-c's line for line.
+#![allow(clippy::needless_range_loop)]
+
 use crate::check;
 use crate::error::Error;
 use crate::le::Le;
@@ -323,7 +326,7 @@ pub fn bundle_adjust_f32(
             let rp = mat_vec(&rij, &pv);
             let pj = [0, 1, 2].map(|r| rp[r] + tij[r] * dep);
             let [xc, yc, zc] = pj;
-            if !(zc >= 0.01) {
+            if zc.is_nan() || zc < 0.01 {
                 continue;
             }
             let res = [

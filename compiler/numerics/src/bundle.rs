@@ -250,7 +250,7 @@ pub fn bundle_adjust_f32(
             let rp = mat_vec(&rij, &pv);
             let pj = [0, 1, 2].map(|r| rp[r] + tij[r] * dep);
             let [xc, yc, zc] = pj;
-            if !(zc >= 0.01) {
+            if zc.is_nan() || zc < 0.01 {
                 continue;
             }
             let res = [
