@@ -304,6 +304,48 @@ typedef struct {
 } gapc_convert_args_t;
 void gapc_convert(void *args);
 
+/* ai.gapc PatchCorr in fp16 (docs/numerics.md "PatchCorr", the contract of
+ * gapc-numerics' patchcorr.rs): for each edge e of the tile and patch pixel
+ * p, the (2r+2)^2 dot products of gmap[kk[e]][:, p] with fmap[jj[e]] at the
+ * integer taps around floor(coords) (f32, channels ascending, 0 outside the
+ * map), blended bilinearly in f32 and rounded once to f16:
+ * y[e][dy][dx][p]. Splits edges; an index out of range writes zeros for its
+ * edge and sets *bad_index (if not NULL). radius <= GAPC_PATCHCORR_MAX_RADIUS,
+ * channels <= GAPC_PATCHCORR_MAX_CHANNELS (each patch pixel's gmap column is
+ * copied to the core's stack once, so only fmap is read per MAC). */
+#define GAPC_PATCHCORR_MAX_RADIUS 7
+#define GAPC_PATCHCORR_MAX_CHANNELS 128
+typedef struct {
+    const gapc_f16_t *gmap;  /* [patches][channels][3][3] */
+    const gapc_f16_t *fmap;  /* [frames][channels][height][width] */
+    const float *coords;     /* [edges][2][3][3]: x then y */
+    const int32_t *kk, *jj;  /* [edges] */
+    gapc_f16_t *y;           /* [edges][2r+1][2r+1][3][3] */
+    uint32_t edges, patches, frames, channels, height, width, radius;
+    int *bad_index;
+} gapc_patchcorr_f16_args_t;
+void gapc_patchcorr_f16(void *args); /* splits edges */
+
+/* ai.gapc BundleAdjust in f32 (docs/numerics.md "BundleAdjust", the contract
+ * of gapc-numerics' bundle.rs, line for line): Gauss-Newton on poses
+ * t0..n_poses-1 and every inverse depth. Runs on core 0 only (the phases
+ * depend on each other); the other cores return. scratch holds
+ * dim*dim + dim*n_patches + 4*n_patches + 2*dim floats, dim = 6*(n_poses - t0)
+ * <= 6*GAPC_BUNDLE_MAX_FREE_POSES. *status (if not NULL): 0 ok, 1 bad shape or
+ * index, 2 singular depth, 3 not positive definite, 4 non-finite update
+ * (outputs then hold the last finite state). */
+#define GAPC_BUNDLE_MAX_FREE_POSES 16
+typedef struct {
+    const float *poses, *patches, *intrinsics, *target, *weight; /* [N][7], [P][3], [4], [E][2], [E][2] */
+    const int32_t *ii, *jj, *kk;                                 /* [E] */
+    float *poses_out, *patches_out;                              /* [N][7], [P][3] */
+    float *scratch;
+    uint32_t n_poses, n_patches, edges, t0, iterations;
+    float lmbda, ep;
+    int *status;
+} gapc_bundle_adjust_f32_args_t;
+void gapc_bundle_adjust_f32(void *args);
+
 #ifdef __cplusplus
 }
 #endif

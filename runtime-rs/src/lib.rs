@@ -21,6 +21,7 @@
 // Sizes are u32 in the argument structs and become indices as usize.
 const _: () = assert!(usize::BITS >= 32);
 
+pub mod bundle;
 mod check;
 pub mod convert;
 pub mod datamove;
@@ -40,13 +41,14 @@ pub use split::{team, Split};
 /// types, the machine, splits, errors and the parameter structs. The
 /// scalar numerics stay in [`numerics`] (their names are not kernels').
 pub mod prelude {
+    pub use crate::bundle::{bundle_adjust_f32, BundleAdjustF32};
     pub use crate::convert::{convert, Convert, Cvt};
     pub use crate::datamove::{copy_nd, CopyNd};
     pub use crate::error::{Error, Level};
     pub use crate::kernels_f16::{
-        elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel, scatter_f16,
-        softmax_f16_kernel, Elementwise, EwOp, FcF16, FloatType, Gather, Input, LayerNormF16,
-        ScatterF16, ScatterKind, SoftmaxF16,
+        elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel, patchcorr_f16,
+        scatter_f16, softmax_f16_kernel, Elementwise, EwOp, FcF16, FloatType, Gather, Input,
+        LayerNormF16, PatchCorrF16, ScatterF16, ScatterKind, SoftmaxF16,
     };
     pub use crate::kernels_i8::{
         add_i8_kernel, concat_i8, conv_i8, fc_i8, pool_i8, AddI8, ChannelParams, ConcatI8, ConvI8,

@@ -161,6 +161,15 @@ pub fn kernel_cycles(kind: KernelKind, op: &Op, prec: ExecPrecision, w: &Work, t
         KernelKind::ClusterDataMove | KernelKind::Convert => {
             per_core(w.out_elems as f64 * MOVE_CYCLES_PER_ELEM, cores) + sync
         }
+        // fmap is read in place from L2 (a frame map does not fit L1): one
+        // L2 load per MAC; the simulator charges the actual residences.
+        KernelKind::ClusterBundleAdjustF32 => {
+            gapc_program::kernel_cost::bundle_adjust_cycles(t, w.macs) + sync
+        }
+        KernelKind::ClusterPatchCorrF16 => {
+            gapc_program::kernel_cost::patch_corr_cycles(t, w.macs, w.out_elems, w.macs, cores)
+                + sync
+        }
     };
     body + direct
 }
@@ -215,6 +224,38 @@ pub fn whole_work(g: &Graph, n: NodeId) -> Work {
                 w: 1,
                 stride: 1,
                 l2_direct_elems: 0,
+            }
+        }
+        Op::PatchCorr { radius } => {
+            // edges·9·(2R+2)²·C dot-product MACs (the accounting's count).
+            let ch = in_dims(g, n, 0).get(1).copied().unwrap_or(1);
+            let taps = 2 * *radius as u64 + 2;
+            Work {
+                out_elems,
+                macs: out.first().copied().unwrap_or(0) * 9 * taps * taps * ch,
+                k: ch,
+                ..Work::default()
+            }
+        }
+        Op::BundleAdjust { t0, iterations, .. } => {
+            // cout = unknowns 6·(N − t0), cin = patches, k = edges; `macs`
+            // counts f32 operations (gapc_program::kernel_cost).
+            let poses = in_dims(g, n, 0).first().copied().unwrap_or(0);
+            let patches = in_dims(g, n, 1).first().copied().unwrap_or(0);
+            let edges = in_dims(g, n, 3).first().copied().unwrap_or(0);
+            let dim = 6 * poses.saturating_sub(*t0 as u64);
+            Work {
+                out_elems,
+                macs: gapc_program::kernel_cost::bundle_adjust_flops(
+                    edges,
+                    dim,
+                    patches,
+                    *iterations as u64,
+                ),
+                cout: dim,
+                cin: patches,
+                k: edges,
+                ..Work::default()
             }
         }
         Op::MaxPool(p) | Op::AveragePool(p) => Work {

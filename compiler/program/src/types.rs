@@ -181,6 +181,10 @@ pub enum KernelKind {
     Convert,
     /// Software-emulated f32 (targets without FPU, or ops with no other kernel).
     ClusterElementwiseF32,
+    /// ai.gapc PatchCorr in fp16 (f32 coords), edges split over the cores.
+    ClusterPatchCorrF16,
+    /// ai.gapc BundleAdjust in f32 on the cluster FPU, one job on core 0.
+    ClusterBundleAdjustF32,
 }
 
 impl KernelKind {
@@ -209,6 +213,8 @@ impl KernelKind {
             KernelKind::ClusterDataMove => "ClusterDataMove",
             KernelKind::Convert => "Convert",
             KernelKind::ClusterElementwiseF32 => "ClusterElementwiseF32",
+            KernelKind::ClusterPatchCorrF16 => "ClusterPatchCorrF16",
+            KernelKind::ClusterBundleAdjustF32 => "ClusterBundleAdjustF32",
         }
     }
 
