@@ -296,9 +296,41 @@ fn load_target(spec: &str) -> Result<gapc_target::Target> {
     )
 }
 
+/// `--dim` flags for the dims the model leaves open and neither `--dim` nor
+/// its metadata binds, read off the shapes of the `--verify-input` data
+/// (else the `--calib` file): the data says what size the user means.
+fn data_dim_flags(a: &CompileArgs) -> Result<Vec<String>> {
+    let data = match (&a.verify_input, &a.quant.calib) {
+        (Some(p), _) => p.clone(),
+        (None, Some(c)) if !c.starts_with("random:") => PathBuf::from(c),
+        _ => return Ok(vec![]),
+    };
+    let imported = load::load_model(&a.model)?.graph;
+    let samples = gapc_cli::quantize::read_samples(&imported, &data)?;
+    let of_data = gapc_quant::dims_of_samples(&imported, &samples[..1])
+        .with_context(|| format!("'{}'", data.display()))?;
+    let bound = dims_for(&imported, &a.dims)?;
+    let open = load::used_dim_names(&imported);
+    let flags: Vec<String> = of_data
+        .into_iter()
+        .filter(|(k, _)| open.contains(k) && !bound.contains_key(k))
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    if !flags.is_empty() {
+        eprintln!(
+            "note: binding {} from the shapes in '{}' (override with --dim)",
+            flags.join(", "),
+            data.display()
+        );
+    }
+    Ok(flags)
+}
+
 fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     let target = load_target(&a.target)?;
-    let g = load_canonical(&a.model, &a.dims, Layout::Nhwc, &a.dump_after)?;
+    let mut dim_flags = a.dims.clone();
+    dim_flags.extend(data_dim_flags(&a)?);
+    let g = load_canonical(&a.model, &dim_flags, Layout::Nhwc, &a.dump_after)?;
     compile::check_canonical(&g)?;
     let mut quant = a.quant.clone();
     if quant.calib.is_none() {
@@ -314,7 +346,7 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     }
     // Calibration data may be bound to other dims than the compile (fewer
     // edges): statistics transfer by value name.
-    let (qg, _, ncal) = gapc_cli::quantize::quantize_model(&a.model, &a.dims, &g, &quant)?;
+    let (qg, _, ncal) = gapc_cli::quantize::quantize_model(&a.model, &dim_flags, &g, &quant)?;
     eprintln!("quantized with {ncal} calibration samples");
     let precisions = compile::precisions_for_graph(&g, gapc_quant::precisions(&qg));
     let opts = gapc_plan::PlanOptions {
@@ -369,7 +401,7 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
     let recorded = compile::Recorded {
         model: a.model.clone(),
         target: a.target.clone(),
-        dims: a.dims.clone(),
+        dims: dim_flags.clone(),
         engines: a.engines.clone(),
         l1_usable: a.l1_usable.clone(),
         l2_usable: a.l2_usable.clone(),

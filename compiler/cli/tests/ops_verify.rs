@@ -100,3 +100,36 @@ fn one_op_models_verify_bit_exact() {
         failed.join("\n")
     );
 }
+
+/// The custom-op graphs leave their sizes open (frames, height, edges, ...):
+/// with no `--dim`, compile binds them from the shapes of the data it is
+/// given, and the result verifies.
+#[test]
+fn open_dims_are_bound_from_the_verify_data() {
+    for op in ["patchcorr", "bundleadjust"] {
+        let data = repo().join(format!("models/data/{op}/test.npz"));
+        let out = tempfile::tempdir().unwrap();
+        let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+            .arg("compile")
+            .arg(repo().join(format!("models/onnx/{op}.onnx")))
+            .arg("-o")
+            .arg(out.path())
+            .args(["--emit", "c", "--verify", "--calib"])
+            .arg(&data)
+            .arg("--verify-input")
+            .arg(&data)
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&r.stdout);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert!(r.status.success(), "{op}:\n{stdout}\n{stderr}");
+        assert!(
+            stderr.contains("note: binding ") && stderr.contains("(override with --dim)"),
+            "{op}: no note on the dims taken from the data:\n{stderr}"
+        );
+        assert!(
+            stdout.lines().any(|l| l.starts_with("verified: ")),
+            "{op}:\n{stdout}"
+        );
+    }
+}
