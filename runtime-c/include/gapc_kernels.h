@@ -115,6 +115,15 @@ typedef struct {
 /* int8 Clip (ReLU6 and friends) on the input's grid; splits elements. */
 void gapc_clip_i8(void *args);
 
+typedef struct {
+    const int8_t *x;
+    int8_t *y; /* may alias x */
+    uint32_t n;
+    int8_t table[256]; /* y = table[x + 128], computed by the compiler */
+} gapc_lut_i8_args_t;
+/* int8 elementwise unary by table lookup (LeakyRelu, HardSwish, ...); splits elements. */
+void gapc_lut_i8(void *args);
+
 /* ---------------------------------------------------------- NE16 host ---- */
 
 typedef enum {

@@ -162,6 +162,16 @@ void gapc_clip_i8(void *args)
     }
 }
 
+void gapc_lut_i8(void *args)
+{
+    const gapc_lut_i8_args_t *a = (const gapc_lut_i8_args_t *)args;
+    uint32_t i0, i1;
+    gapc_core_split(a->n, &i0, &i1);
+    for (uint32_t i = i0; i < i1; i++) {
+        a->y[i] = a->table[(int32_t)a->x[i] + 128];
+    }
+}
+
 void gapc_concat_i8(void *args)
 {
     const gapc_concat_i8_args_t *a = (const gapc_concat_i8_args_t *)args;

@@ -147,6 +147,28 @@ TEST(concat_requant_into_channel_slice)
     CHECK(memcmp(y, want, 6) == 0);
 }
 
+/* Table lookup over all 256 inputs, split over 3 and 8 cores, in place too. */
+TEST(lut_i8_maps_every_byte)
+{
+    gapc_lut_i8_args_t a;
+    int8_t x[256], y[256];
+    for (int i = 0; i < 256; i++) {
+        x[i] = (int8_t)(i - 128);
+        a.table[i] = (int8_t)(127 - i); /* y = -1 - x */
+    }
+    a.x = x;
+    a.y = y;
+    a.n = 256;
+    pi_cl_team_fork(3, gapc_lut_i8, &a);
+    for (int i = 0; i < 256; i++) {
+        CHECK_EQ_INT(y[i], -1 - x[i]);
+    }
+    a.x = x;
+    a.y = x; /* in place */
+    pi_cl_team_fork(8, gapc_lut_i8, &a);
+    CHECK(memcmp(x, y, 256) == 0);
+}
+
 /* Deterministic bytes for the larger cases. */
 static uint32_t lcg_state = 12345;
 static int32_t lcg_range(int32_t lo, int32_t hi)
@@ -477,6 +499,7 @@ int main(void)
     RUN(pools_hand_computed);
     RUN(residual_add_with_two_scales);
     RUN(concat_requant_into_channel_slice);
+    RUN(lut_i8_maps_every_byte);
     RUN(ne16_host_equals_cluster_conv);
     RUN(ne16_refuses_what_it_cannot_do);
     RUN(conv_results_independent_of_core_count);

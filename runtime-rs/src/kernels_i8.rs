@@ -425,6 +425,38 @@ pub fn add_i8_kernel(a: &AddI8<'_>, out: &mut [u8], split: Split) -> Result<(), 
     Ok(())
 }
 
+// -------------------------------------------------------- table lookup ----
+
+/// int8 elementwise unary by a 256-entry table (runtime-c `gapc_lut_i8_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct LutI8<'a> {
+    pub x: crate::kernels_f16::Input<'a>,
+    pub n: u32,
+    /// `y = table[x + 128]`, computed by the compiler.
+    pub table: &'a [i8; 256],
+}
+
+/// `out[i] = table[x[i] + 128]`; may run in place; splits elements.
+pub fn lut_i8(a: &LutI8<'_>, out: &mut [u8], split: Split) -> Result<(), Error> {
+    use crate::kernels_f16::Input;
+    const K: &str = "lut_i8";
+    let n = a.n as usize;
+    check::operand(K, "out", n, out.len())?;
+    if let Input::Bytes(x) = a.x {
+        check::operand(K, "x", n, x.len())?;
+    }
+    for i in split.range(n) {
+        let b = match a.x {
+            Input::Bytes(x) => x.get(i).copied().unwrap_or(0),
+            Input::InPlace => out.get(i).copied().unwrap_or(0),
+        };
+        if let Some(o) = out.get_mut(i) {
+            *o = a.table[usize::from(b ^ 0x80)] as u8;
+        }
+    }
+    Ok(())
+}
+
 // -------------------------------------------------------------- concat ----
 
 /// One input of a concat along channels, requantized to the output's scale

@@ -49,8 +49,8 @@ pub mod prelude {
         ScatterF16, ScatterKind, SoftmaxF16,
     };
     pub use crate::kernels_i8::{
-        add_i8_kernel, concat_i8, conv_i8, fc_i8, pool_i8, AddI8, ChannelParams, ConcatI8, ConvI8,
-        FcI8, I8Type, PoolI8, PoolKind,
+        add_i8_kernel, concat_i8, conv_i8, fc_i8, lut_i8, pool_i8, AddI8, ChannelParams, ConcatI8,
+        ConvI8, FcI8, I8Type, LutI8, PoolI8, PoolKind,
     };
     pub use crate::memory::{split_io, Dma, Memory};
     pub use crate::ne16::{

@@ -1358,3 +1358,41 @@ fn splits_cover_rows_exactly_once() {
     assert_eq!(Split::new(0, 0).range(5), 0..5);
     assert_eq!(team(0).count(), 1);
 }
+
+#[test]
+fn lut_i8_indexes_by_value_plus_128_in_place_too() {
+    use gapc_rt::kernels_f16::Input;
+    let mut table = [0i8; 256];
+    for (i, t) in table.iter_mut().enumerate() {
+        *t = (127 - i as i32) as i8; // y = -1 - x
+    }
+    let x: Vec<u8> = (-128i32..128).map(|v| v as i8 as u8).collect();
+    let mut y = vec![0u8; 256];
+    for s in gapc_rt::team(3) {
+        let a = gapc_rt::prelude::LutI8 {
+            x: Input::Bytes(&x),
+            n: 256,
+            table: &table,
+        };
+        gapc_rt::prelude::lut_i8(&a, &mut y, s).unwrap();
+    }
+    for (xi, yi) in x.iter().zip(&y) {
+        assert_eq!(*yi as i8, -1 - (*xi as i8));
+    }
+    let mut z = x.clone();
+    for s in gapc_rt::team(8) {
+        let a = gapc_rt::prelude::LutI8 {
+            x: Input::InPlace,
+            n: 256,
+            table: &table,
+        };
+        gapc_rt::prelude::lut_i8(&a, &mut z, s).unwrap();
+    }
+    assert_eq!(z, y);
+    let a = gapc_rt::prelude::LutI8 {
+        x: Input::Bytes(&x[..10]),
+        n: 256,
+        table: &table,
+    };
+    assert!(gapc_rt::prelude::lut_i8(&a, &mut y, gapc_rt::team(1).next().unwrap()).is_err());
+}

@@ -56,6 +56,9 @@ fn thirdparty_cnns_verify_bit_exact() {
         // dynamo exports: global average pool as ReduceMean over trailing axes.
         "models/thirdparty/torch_resnetish_dynamo/model.onnx",
         "models/thirdparty/torch_mobilenetv2ish_dynamo/model.onnx",
+        // HardSwish and LeakyRelu as int8 lookup tables; the squeeze-excite
+        // gate's fp16 Mul with a per-channel broadcast.
+        "models/thirdparty/torch_se_mobileish_ts/model.onnx",
     ] {
         let s = compile_verify(m, &["--calib", "random:2"]);
         let line = verified_line(&s);

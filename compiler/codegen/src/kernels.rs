@@ -1100,6 +1100,30 @@ fn map(
                         sint("hi", i64::from((*hi).max(*lo))),
                     ];
                 }
+                NodeQuant::Lut { table } => {
+                    let x = need(OperandRole::Input(0))?;
+                    if !same_flat(&x, &y) {
+                        return Err("table lookup of a non-contiguous tile".into());
+                    }
+                    if table.len() != 256 {
+                        return Err(format!("lookup table of {} entries", table.len()));
+                    }
+                    let entries: Vec<String> = table.iter().map(|v| v.to_string()).collect();
+                    c.call = "fork";
+                    c.args_type = "gapc_lut_i8_args_t";
+                    c.entry = "gapc_lut_i8";
+                    c.fields = vec![
+                        ptr("x", "const int8_t", x.level, x.offset),
+                        ptr("y", "int8_t", y.level, y.offset),
+                        int("n", n),
+                        // The 256 entries inline in the args struct (the table is
+                        // the layer's only parameter; no params operand needed).
+                        Field {
+                            value: entries.join(", "),
+                            ..array("table", &[])
+                        },
+                    ];
+                }
                 NodeQuant::Relu { zero_point } => {
                     let x = need(OperandRole::Input(0))?;
                     if !same_flat(&x, &y) {

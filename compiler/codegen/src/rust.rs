@@ -545,6 +545,7 @@ fn translate(
         "gapc_elementwise_args_t" => ("Elementwise", "elementwise_f16", "y"),
         "gapc_relu_i8_args_t" => ("ReluI8", "relu_i8", "y"),
         "gapc_clip_i8_args_t" => ("ClipI8", "clip_i8", "y"),
+        "gapc_lut_i8_args_t" => ("LutI8", "lut_i8", "y"),
         "gapc_cg_copy_args_t" => ("CopyNd", "copy_nd", "dst"),
         "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
@@ -789,6 +790,11 @@ fn translate(
             fields.push(field("n", "lit", val("n")?));
             fields.push(field("lo", "lit", val("lo")?));
             fields.push(field("hi", "lit", val("hi")?));
+        }
+        "LutI8" => {
+            fields.push(input("x", slot("x", true)?));
+            fields.push(field("n", "lit", val("n")?));
+            fields.push(field("table", "lit", format!("&[{}]", val("table")?)));
         }
         "CopyNd" => {
             fields.push(slice("src", must(slot("src", false)?, "src")?));

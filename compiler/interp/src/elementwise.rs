@@ -265,6 +265,25 @@ pub(crate) fn leaky_relu(alpha: f32, x: &Tensor) -> OpResult<Tensor> {
     )
 }
 
+/// HardSigmoid: `max(0, min(1, alpha·x + beta))`, evaluated in the input's
+/// float type (f32 for f32: one multiply, one add, no contraction).
+pub(crate) fn hard_sigmoid(alpha: f32, beta: f32, x: &Tensor) -> OpResult<Tensor> {
+    let (a64, b64) = (alpha as f64, beta as f64);
+    float_map(
+        x,
+        "HardSigmoid",
+        |v| (alpha * v + beta).clamp(0.0, 1.0),
+        |v| (a64 * v + b64).clamp(0.0, 1.0),
+    )
+}
+
+/// HardSwish (opset 14): `x·max(0, min(1, x/6 + 1/2))`. NaN stays NaN.
+pub(crate) fn hard_swish(x: &Tensor) -> OpResult<Tensor> {
+    let g32 = |v: f32| v * (v * (1.0f32 / 6.0) + 0.5).clamp(0.0, 1.0);
+    let g64 = |v: f64| v * (v * (1.0 / 6.0) + 0.5).clamp(0.0, 1.0);
+    float_map(x, "HardSwish", g32, g64)
+}
+
 /// Clip: `min(max(x, lo), hi)` with absent bounds meaning unbounded.
 // (instantiated for bool too, where the comparisons are what they look like)
 #[allow(clippy::bool_comparison)]

@@ -89,6 +89,8 @@ pub fn eval_op(op: &Op, inputs: &[Option<&Tensor>]) -> Result<Vec<Tensor>, OpErr
         Op::Binary(b) => one(elementwise::binary(*b, x()?, req(inputs, 1, "B")?)),
         Op::Unary(u) => one(elementwise::unary(*u, x()?)),
         Op::LeakyRelu { alpha } => one(elementwise::leaky_relu(*alpha, x()?)),
+        Op::HardSigmoid { alpha, beta } => one(elementwise::hard_sigmoid(*alpha, *beta, x()?)),
+        Op::HardSwish => one(elementwise::hard_swish(x()?)),
         Op::Clip => one(elementwise::clip(inputs)),
         Op::MaxPool(p) => one(pool::pool(pool::PoolKind::Max, p, x()?)),
         Op::AveragePool(p) => one(pool::pool(pool::PoolKind::Average, p, x()?)),

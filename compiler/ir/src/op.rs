@@ -144,6 +144,10 @@ pub enum Op {
     Unary(UnaryOp),
     /// x
     LeakyRelu { alpha: f32 },
+    /// x: `max(0, min(1, alpha·x + beta))` (ONNX HardSigmoid).
+    HardSigmoid { alpha: f32, beta: f32 },
+    /// x: `x·max(0, min(1, x/6 + 1/2))` (ONNX HardSwish, opset 14).
+    HardSwish,
     /// x, min?, max? (scalars)
     Clip,
     /// x
@@ -251,6 +255,8 @@ impl Op {
                 UnaryOp::Not => "Not",
             },
             Op::LeakyRelu { .. } => "LeakyRelu",
+            Op::HardSigmoid { .. } => "HardSigmoid",
+            Op::HardSwish => "HardSwish",
             Op::Clip => "Clip",
             Op::MaxPool(_) => "MaxPool",
             Op::AveragePool(_) => "AveragePool",
@@ -296,6 +302,8 @@ impl Op {
             Op::MatMul | Op::Binary(_) => (2, Some(2)),
             Op::Unary(_)
             | Op::LeakyRelu { .. }
+            | Op::HardSigmoid { .. }
+            | Op::HardSwish
             | Op::MaxPool(_)
             | Op::AveragePool(_)
             | Op::GlobalAveragePool { .. }
@@ -406,6 +414,9 @@ impl Op {
             Op::LeakyRelu { alpha } => {
                 let _ = write!(s, "alpha={alpha}");
             }
+            Op::HardSigmoid { alpha, beta } => {
+                let _ = write!(s, "alpha={alpha} beta={beta}");
+            }
             Op::GlobalAveragePool { layout } => {
                 let _ = write!(s, "{layout}");
             }
@@ -495,6 +506,7 @@ impl Op {
             | Op::Binary(_)
             | Op::Unary(_)
             | Op::Clip
+            | Op::HardSwish
             | Op::Slice
             | Op::Squeeze
             | Op::Unsqueeze

@@ -166,6 +166,26 @@ fn attribute_defaults() {
     assert_eq!(only_op(&g).0, Op::LeakyRelu { alpha: 0.01 });
     let g = ok(&one_node(
         13,
+        node("HardSigmoid", "n", &["x"], &["y"], vec![]),
+        vec![],
+    ))
+    .graph;
+    assert_eq!(
+        only_op(&g).0,
+        Op::HardSigmoid {
+            alpha: 0.2,
+            beta: 0.5
+        }
+    );
+    let g = ok(&one_node(
+        14,
+        node("HardSwish", "n", &["x"], &["y"], vec![]),
+        vec![],
+    ))
+    .graph;
+    assert_eq!(only_op(&g).0, Op::HardSwish);
+    let g = ok(&one_node(
+        13,
         node("Flatten", "n", &["x"], &["y"], vec![]),
         vec![],
     ))

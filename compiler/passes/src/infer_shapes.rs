@@ -625,7 +625,12 @@ pub fn infer_node(g: &mut Graph, n: NodeId) -> Result<Vec<TensorType>, PassError
             }
             vec![tt(t, d0()?)]
         }
-        Op::LeakyRelu { .. } | Op::Clip | Op::Softmax { .. } | Op::Identity => {
+        Op::LeakyRelu { .. }
+        | Op::HardSigmoid { .. }
+        | Op::HardSwish
+        | Op::Clip
+        | Op::Softmax { .. }
+        | Op::Identity => {
             vec![tt(t0()?, d0()?)]
         }
         Op::Cast { to } | Op::Quantize { to, .. } | Op::Dequantize { to, .. } => {

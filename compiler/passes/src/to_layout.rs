@@ -174,7 +174,12 @@ fn rewrite(g: &mut Graph, m: NodeId) -> bool {
     let op = g.node(m).op.clone();
     match op {
         Op::Transpose { .. } => compose(g, m),
-        Op::Unary(_) | Op::LeakyRelu { .. } | Op::Clip | Op::Cast { .. } => push_unary(g, m),
+        Op::Unary(_)
+        | Op::LeakyRelu { .. }
+        | Op::HardSigmoid { .. }
+        | Op::HardSwish
+        | Op::Clip
+        | Op::Cast { .. } => push_unary(g, m),
         Op::Binary(_) => push_binary(g, m),
         Op::Concat { axis } => push_concat(g, m, axis),
         _ => false,

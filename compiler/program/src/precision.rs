@@ -118,7 +118,11 @@ impl Precisions {
             let e = match &node.op {
                 Op::Conv(_) | Op::MatMul | Op::Gemm(_) | Op::FullyConnected { .. } => int8,
                 Op::MaxPool(_) | Op::AveragePool(_) | Op::GlobalAveragePool { .. } => follow,
-                Op::Unary(UnaryOp::Relu) | Op::Clip | Op::LeakyRelu { .. } => follow,
+                Op::Unary(UnaryOp::Relu)
+                | Op::Clip
+                | Op::LeakyRelu { .. }
+                | Op::HardSigmoid { .. }
+                | Op::HardSwish => follow,
                 Op::Binary(BinaryOp::Add | BinaryOp::Sub | BinaryOp::Mul) => follow,
                 Op::Binary(BinaryOp::Equal) => follow,
                 Op::Concat { .. }

@@ -150,6 +150,11 @@ pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
         Op::Binary(BinaryOp::Mul | BinaryOp::Div) => {
             crate::ptq::positive_scalar_const(g, node).is_some()
         }
+        // Lookup-table unaries (int8 in, int8 out, 256-entry table).
+        Op::LeakyRelu { .. }
+        | Op::HardSigmoid { .. }
+        | Op::HardSwish
+        | Op::Unary(UnaryOp::Sigmoid | UnaryOp::Tanh) => true,
         Op::Unary(UnaryOp::Relu)
         | Op::MaxPool(_)
         | Op::AveragePool(_)

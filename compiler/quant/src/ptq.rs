@@ -138,6 +138,10 @@ pub enum NodeQuant {
         zp_in: Vec<i32>,
         requant: Vec<Requant>,
     },
+    /// int8 → int8 elementwise unary by table lookup (LeakyRelu, HardSigmoid,
+    /// HardSwish; Sigmoid/Tanh on request): `y = table[(x + 128)]`, the
+    /// 256 entries computed at compile time by [`lut_table`].
+    Lut { table: Vec<i8> },
     /// Same integers in and out (data movement, max pool, multiplication by a
     /// positive constant folded into the output scale).
     Passthrough,
@@ -545,6 +549,21 @@ impl Builder<'_> {
                     },
                 );
             }
+            op if lut_fn(op).is_some() => {
+                let f = lut_fn(op).ok_or_else(|| node_err(&self.g, n, "no table function"))?;
+                let (si, zi) = self.int8_of(x0);
+                let (so, zo) = self.act_params(out, n)?;
+                self.nodes[n] = NodeQuant::Lut {
+                    table: lut_table(&f, si, zi, so, zo),
+                };
+                self.set_output(
+                    out,
+                    Storage::Int8 {
+                        scale: so,
+                        zero_point: zo,
+                    },
+                );
+            }
             Op::Unary(UnaryOp::Relu) => {
                 let (s, z) = self.int8_of(x0);
                 self.nodes[n] = NodeQuant::Relu { zero_point: z };
@@ -903,4 +922,41 @@ pub fn quantize(
         conversions: b.conversions,
         notices: b.notices,
     })
+}
+
+/// The real function an int8 lookup-table unary computes, in f64 (the table
+/// is data: C, Rust and the reference read the same 256 bytes).
+pub fn lut_fn(op: &Op) -> Option<Box<dyn Fn(f64) -> f64>> {
+    Some(match op {
+        Op::LeakyRelu { alpha } => {
+            let a = f64::from(*alpha);
+            Box::new(move |x| if x >= 0.0 { x } else { a * x })
+        }
+        Op::HardSigmoid { alpha, beta } => {
+            let (a, b) = (f64::from(*alpha), f64::from(*beta));
+            Box::new(move |x| (a * x + b).clamp(0.0, 1.0))
+        }
+        Op::HardSwish => Box::new(|x| x * (x / 6.0 + 0.5).clamp(0.0, 1.0)),
+        Op::Unary(UnaryOp::Sigmoid) => Box::new(|x| 1.0 / (1.0 + (-x).exp())),
+        Op::Unary(UnaryOp::Tanh) => Box::new(f64::tanh),
+        _ => return None,
+    })
+}
+
+/// `table[q + 128] = clamp(round(f((q − zp_in)·s_in) / s_out) + zp_out, −128, 127)`
+/// for every int8 `q`; `round` is half away from zero.
+pub fn lut_table(
+    f: &dyn Fn(f64) -> f64,
+    s_in: f32,
+    zp_in: i32,
+    s_out: f32,
+    zp_out: i32,
+) -> Vec<i8> {
+    (-128i32..=127)
+        .map(|q| {
+            let y = f(f64::from(q - zp_in) * f64::from(s_in)) / f64::from(s_out);
+            let r = if y.is_finite() { y.round() } else { 0.0 };
+            (r + f64::from(zp_out)).clamp(-128.0, 127.0) as i8
+        })
+        .collect()
 }

@@ -315,6 +315,17 @@ fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<T
                 .collect();
             Ok(vec![tensor(out_dims(0), Data::I8(q))?])
         }
+        NodeQuant::Lut { table } => {
+            let x = i8s(req(ins, 0)?)?;
+            if table.len() != 256 {
+                return Err(format!("lookup table has {} entries, not 256", table.len()));
+            }
+            let q: Vec<i8> = x
+                .iter()
+                .map(|&v| table[(i32::from(v) + 128) as usize])
+                .collect();
+            Ok(vec![tensor(out_dims(0), Data::I8(q))?])
+        }
         NodeQuant::Relu { zero_point } => {
             let x = i8s(req(ins, 0)?)?;
             let q: Vec<i8> = x

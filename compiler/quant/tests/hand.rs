@@ -517,3 +517,76 @@ fn batched_matmul_broadcast_by_hand() {
     );
     assert_eq!(out[0], vec![-87, -96, -98, -92]);
 }
+
+/// The lookup table of LeakyRelu(0.1) with s_in = 0.01, zp_in = 0,
+/// s_out = 0.02 = 2·s_in (exact in f32), zp_out = −5, entry by entry by hand.
+#[test]
+fn lut_table_by_hand() {
+    let f = gapc_quant::ptq::lut_fn(&Op::LeakyRelu { alpha: 0.1 }).unwrap();
+    let t = gapc_quant::ptq::lut_table(&*f, 0.01, 0, 0.02, -5);
+    assert_eq!(t.len(), 256);
+    let at = |q: i32| t[(q + 128) as usize];
+    assert_eq!(at(0), -5); // 0 → zp_out
+    assert_eq!(at(10), 0); // 0.1 / 0.02 = 5 → 5 − 5
+    assert_eq!(at(127), 59); // 1.27 / 0.02 = 63.5 → 64 (half away from zero) − 5
+    assert_eq!(at(-100), -10); // −0.1 / 0.02 = −5 → −5 − 5
+    assert_eq!(at(-128), -11); // −0.0128·… = −6.4 → −6 − 5
+    assert_eq!(at(-125), -11); // −6.25 → −6 − 5
+                               // Clamped on the output grid: 2.5 / s_out = 125 + 6 > 127 with zp_out 6.
+    let t = gapc_quant::ptq::lut_table(&*f, 0.02, 0, 0.02, 6);
+    assert_eq!(t[(125 + 128) as usize], 127);
+}
+
+/// x [1, 256] over the whole int8 grid → op → y: the quantizer picks the
+/// table path, and the reference is within half an output step (plus the
+/// input's own rounding through f') of the f32 function.
+#[test]
+fn lut_unaries_follow_f32_within_half_a_step() {
+    for (op, lo, hi, slope) in [
+        (Op::LeakyRelu { alpha: 0.1 }, -0.128f32, 1.27f32, 1.0f64),
+        (Op::Unary(gapc_ir::UnaryOp::Sigmoid), 0.0, 1.0, 0.25),
+    ] {
+        let mut g = Graph::new("lut");
+        let ty = TensorType::new(DType::F32, Shape::known(&[1, 256]));
+        let x = g.add_input("x", ty.clone());
+        let y = g.add_value("y", ty);
+        g.add_node("u", op.clone(), vec![Some(x)], vec![y]);
+        g.outputs.push(y);
+        let mut cal = Calibration::default();
+        cal.stats.insert(x, stats(-1.28, 1.27));
+        cal.stats.insert(y, stats(lo, hi));
+        let over = policy::parse_override("u=int8").unwrap();
+        let a = policy::assign(&g, std::slice::from_ref(&over)).unwrap();
+        let opts = QuantOptions {
+            overrides: vec![over],
+            ..QuantOptions::default()
+        };
+        let qg = quantize(&g, &cal, &a, &opts).unwrap();
+        assert!(
+            matches!(&qg.nodes[g.order()[0]], NodeQuant::Lut { table } if table.len() == 256),
+            "{op:?}"
+        );
+        let xs: Vec<f32> = (-128..128).map(|q| q as f32 * 0.01).collect();
+        let out = run_reference(
+            &qg,
+            &[("x".into(), f32_t(&[1, 256], xs.clone()))],
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let gapc_quant::Storage::Int8 { scale, zero_point } = qg.values[qg.graph.outputs[0]] else {
+            panic!("output not int8")
+        };
+        let got = out[0].1.data().to_i64_vec().unwrap();
+        let f = gapc_quant::ptq::lut_fn(&op).unwrap();
+        let s_out = f64::from(scale);
+        for (xv, q) in xs.iter().zip(&got) {
+            let yv = (*q - i64::from(zero_point)) as f64 * s_out;
+            let want = f(*xv as f64);
+            let err = (yv - want).abs();
+            assert!(
+                err <= 0.5 * s_out + slope * 0.005 + 1e-6,
+                "{op:?}: x {xv}: got {yv}, want {want}"
+            );
+        }
+    }
+}
