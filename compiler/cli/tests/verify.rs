@@ -59,6 +59,8 @@ fn thirdparty_cnns_verify_bit_exact() {
         // HardSwish and LeakyRelu as int8 lookup tables; the squeeze-excite
         // gate's fp16 Mul with a per-channel broadcast.
         "models/thirdparty/torch_se_mobileish_ts/model.onnx",
+        // fp16 Mul/Add whose first operand is the [N,1,1,C] broadcast one.
+        "models/thirdparty/torch_gate_first_ts/model.onnx",
     ] {
         let s = compile_verify(m, &["--calib", "random:2"]);
         let line = verified_line(&s);

@@ -842,8 +842,24 @@ fn map(
                 ),
                 _ => return Err(format!("{op_name}: no fp16 elementwise kernel")),
             };
-            let x = need(OperandRole::Input(0))?;
+            let mut x = need(OperandRole::Input(0))?;
             let y = need(OperandRole::Output(0))?;
+            let mut second = OperandRole::Input(1);
+            // A commutative op whose first operand is the broadcast one
+            // (`w * x` of a squeeze-excite gate): the kernel broadcasts its
+            // second operand, so swap them (fp16 a·b and b·a round the same).
+            if matches!(ew, "GAPC_EW_ADD" | "GAPC_EW_MUL") {
+                let b = need(OperandRole::Input(1))?;
+                let (na, nb, ny): (u64, u64, u64) = (
+                    x.shape.iter().product(),
+                    b.shape.iter().product(),
+                    y.shape.iter().product(),
+                );
+                if na != ny && nb == ny {
+                    second = OperandRole::Input(0);
+                    x = b;
+                }
+            }
             let ftype = match (x.dtype, y.dtype) {
                 (DType::F16, DType::F16) => "GAPC_FT_F16",
                 (DType::BF16, DType::BF16) => "GAPC_FT_BF16",
@@ -864,7 +880,7 @@ fn map(
                 sym("type", ftype),
             ];
             if binary {
-                let b = need(OperandRole::Input(1))?;
+                let b = need(second)?;
                 let nb: u64 = b.shape.iter().product();
                 if b.dtype != x.dtype || !contiguous(b.shape, b.strides, 2) {
                     return Err("second operand is not a contiguous tile of the same type".into());
