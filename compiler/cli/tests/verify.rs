@@ -56,6 +56,11 @@ fn thirdparty_cnns_verify_bit_exact() {
         // dynamo exports: global average pool as ReduceMean over trailing axes.
         "models/thirdparty/torch_resnetish_dynamo/model.onnx",
         "models/thirdparty/torch_mobilenetv2ish_dynamo/model.onnx",
+        // HardSwish and LeakyRelu as int8 lookup tables; the squeeze-excite
+        // gate's fp16 Mul with a per-channel broadcast.
+        "models/thirdparty/torch_se_mobileish_ts/model.onnx",
+        // fp16 Mul/Add whose first operand is the [N,1,1,C] broadcast one.
+        "models/thirdparty/torch_gate_first_ts/model.onnx",
     ] {
         let s = compile_verify(m, &["--calib", "random:2"]);
         let line = verified_line(&s);

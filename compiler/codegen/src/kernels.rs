@@ -847,8 +847,24 @@ fn map(
                 ),
                 _ => return Err(format!("{op_name}: no fp16 elementwise kernel")),
             };
-            let x = need(OperandRole::Input(0))?;
+            let mut x = need(OperandRole::Input(0))?;
             let y = need(OperandRole::Output(0))?;
+            let mut second = OperandRole::Input(1);
+            // A commutative op whose first operand is the broadcast one
+            // (`w * x` of a squeeze-excite gate): the kernel broadcasts its
+            // second operand, so swap them (fp16 a·b and b·a round the same).
+            if matches!(ew, "GAPC_EW_ADD" | "GAPC_EW_MUL") {
+                let b = need(OperandRole::Input(1))?;
+                let (na, nb, ny): (u64, u64, u64) = (
+                    x.shape.iter().product(),
+                    b.shape.iter().product(),
+                    y.shape.iter().product(),
+                );
+                if na != ny && nb == ny {
+                    second = OperandRole::Input(0);
+                    x = b;
+                }
+            }
             let ftype = match (x.dtype, y.dtype) {
                 (DType::F16, DType::F16) => "GAPC_FT_F16",
                 (DType::BF16, DType::BF16) => "GAPC_FT_BF16",
@@ -869,7 +885,7 @@ fn map(
                 sym("type", ftype),
             ];
             if binary {
-                let b = need(OperandRole::Input(1))?;
+                let b = need(second)?;
                 let nb: u64 = b.shape.iter().product();
                 if b.dtype != x.dtype || !contiguous(b.shape, b.strides, 2) {
                     return Err("second operand is not a contiguous tile of the same type".into());
@@ -1105,6 +1121,30 @@ fn map(
                         int("n", n),
                         sint("lo", i64::from(*lo)),
                         sint("hi", i64::from((*hi).max(*lo))),
+                    ];
+                }
+                NodeQuant::Lut { table } => {
+                    let x = need(OperandRole::Input(0))?;
+                    if !same_flat(&x, &y) {
+                        return Err("table lookup of a non-contiguous tile".into());
+                    }
+                    if table.len() != 256 {
+                        return Err(format!("lookup table of {} entries", table.len()));
+                    }
+                    let entries: Vec<String> = table.iter().map(|v| v.to_string()).collect();
+                    c.call = "fork";
+                    c.args_type = "gapc_lut_i8_args_t";
+                    c.entry = "gapc_lut_i8";
+                    c.fields = vec![
+                        ptr("x", "const int8_t", x.level, x.offset),
+                        ptr("y", "int8_t", y.level, y.offset),
+                        int("n", n),
+                        // The 256 entries inline in the args struct (the table is
+                        // the layer's only parameter; no params operand needed).
+                        Field {
+                            value: entries.join(", "),
+                            ..array("table", &[])
+                        },
                     ];
                 }
                 NodeQuant::Relu { zero_point } => {
