@@ -2,9 +2,10 @@
 //! buffers, I/O bindings and jobs, with every number precomputed here so the
 //! templates only format.
 
-use crate::kernels::{self, KernelCall, Region};
+use crate::kernels::{self, KernelCall, Region, RequantTable};
 use crate::names::{c_string_text, comment_text, unique_identifiers};
 use crate::numbers::Numbers;
+use crate::schedule::{Event, Schedule};
 use crate::weights::Blob;
 use crate::{CodegenError, EmitOptions, WeightsMode};
 use gapc_ir::Graph;
@@ -31,7 +32,15 @@ pub struct Context {
     pub buffers: Vec<BufferCtx>,
     pub inputs: Vec<IoCtx>,
     pub outputs: Vec<IoCtx>,
-    pub jobs: Vec<JobCtx>,
+    /// The schedule: loops and jobs (`schedule::Event`), set by the emitter
+    /// after [`build`].
+    pub steps: Vec<Event>,
+    /// Job statements and loops in `steps`.
+    pub statements: usize,
+    pub loops: usize,
+    /// Every distinct requantizer table of the schedule, file-scope
+    /// `static const` arrays named in the kernel fields.
+    pub requant_tables: Vec<RequantTable>,
     pub weights: WeightsCtx,
     pub missing: Vec<MissingCtx>,
     pub max_channels: u64,
@@ -189,12 +198,54 @@ fn job_regions(p: &Program, job: &Job) -> Vec<Region> {
     }
 }
 
+/// Key names of the C job context whose integers may vary inside a loop
+/// (each rendered through the `u`/`hexu` filters of network.c.tera).
+pub const C_VARY: &[&str] = &[
+    "index",
+    "transfer",
+    "ext_offset",
+    "loc_offset",
+    "offset",
+    "ne16_slot",
+    "slot",
+];
+
+/// Whether a job may be part of a loop: aborting stubs stay single
+/// statements (their literal job index names them in the C and the Rust).
+pub fn loopable(j: &JobCtx) -> bool {
+    j.kernel.as_ref().is_none_or(|k| k.call != "missing")
+}
+
+/// The C job's render data for [`Schedule::push`]: (value without its
+/// comment text, the text).
+pub fn job_value(j: &JobCtx) -> Result<(tera::Value, String), CodegenError> {
+    let mut v = tera::to_value(j).map_err(|e| CodegenError::Template {
+        name: "network.c.tera".into(),
+        message: format!("job j{}: {e}", j.index),
+    })?;
+    if let Some(m) = v.as_object_mut() {
+        m.remove("text");
+    }
+    Ok((v, j.text.clone()))
+}
+
+/// Puts the loops of `sched` (jobs pushed, not yet compressed) into `ctx`.
+pub fn set_steps(ctx: &mut Context, sched: &mut Schedule) {
+    sched.compress();
+    ctx.steps = sched.events();
+    ctx.statements = ctx.steps.iter().filter(|e| e.what == "job").count();
+    ctx.loops = ctx.steps.iter().filter(|e| e.what == "open").count();
+}
+
+/// Builds the context; each job's [`JobCtx`] goes to `on_job` in job order
+/// (the emitters fold them into loops without keeping them all).
 pub fn build(
     p: &Program,
     g: &Graph,
     numbers: Option<&Numbers>,
     opts: &EmitOptions,
     blob: &Blob,
+    on_job: &mut dyn FnMut(&Job, JobCtx) -> Result<(), CodegenError>,
 ) -> Result<Context, CodegenError> {
     let mut levels = Vec::new();
     for lvl in [Level::L1, Level::L2, Level::L3] {
@@ -283,7 +334,7 @@ pub fn build(
     let inputs = io(&p.inputs, "IN")?;
     let outputs = io(&p.outputs, "OUT")?;
 
-    let mut jobs = Vec::new();
+    let mut requant_tables: Vec<RequantTable> = Vec::new();
     let mut l3_last_write: BTreeMap<u32, bool> = BTreeMap::new();
     let mut missing: BTreeMap<String, &'static str> = BTreeMap::new();
     let mut max_channels = 1;
@@ -442,11 +493,12 @@ pub fn build(
                 if call.call == "missing" {
                     missing.insert(call.missing_fn.clone(), k.kernel.name());
                 }
+                hoist_tables(&mut call, &mut requant_tables);
                 max_channels = max_channels.max(call.channels);
                 j.kernel = Some(call);
             }
         }
-        jobs.push(j);
+        on_job(job, j)?;
     }
     let uses_l3 = uses_l3 || p.buffers.values().any(|b| b.level == Level::L3);
 
@@ -499,7 +551,10 @@ pub fn build(
         buffers,
         inputs,
         outputs,
-        jobs,
+        steps: Vec::new(),
+        statements: 0,
+        loops: 0,
+        requant_tables,
         weights: WeightsCtx {
             bytes: blob.bytes.len() as u64,
             inexact: entries.iter().filter(|e| !e.exact).count(),
@@ -517,4 +572,32 @@ pub fn build(
         uses_l3,
         host_l3_size,
     })
+}
+
+/// Names the call's requantizer tables after their file-scope copy (one per
+/// distinct table, `gapc_rq_<n>`), renaming the fields that use them.
+fn hoist_tables(call: &mut KernelCall, all: &mut Vec<RequantTable>) {
+    for t in call.tables.iter_mut() {
+        let n = match all.iter().position(|a| a.rows == t.rows) {
+            Some(n) => n,
+            None => {
+                all.push(RequantTable {
+                    name: format!("gapc_rq_{}", all.len()),
+                    rows: t.rows.clone(),
+                });
+                all.len() - 1
+            }
+        };
+        let name = all[n].name.clone();
+        for f in call
+            .fields
+            .iter_mut()
+            .chain(call.copies.iter_mut().flatten())
+        {
+            if f.kind == "sym" && f.value == t.name {
+                f.value = name.clone();
+            }
+        }
+        t.name = name;
+    }
 }

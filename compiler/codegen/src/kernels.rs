@@ -190,7 +190,10 @@ pub struct KernelCall {
     /// NE16 jobs on int8 data: the input tile is fed as `q + 128` (XOR 0x80
     /// in place before the job, undone after its wait).
     pub ne16_shift: Option<Region>,
-    /// Requantizer tables emitted as static arrays before the call.
+    /// Requantizer tables the call uses: file-scope static arrays (the
+    /// context hoists them, one per distinct table; not part of the job's
+    /// render data).
+    #[serde(skip)]
     pub tables: Vec<RequantTable>,
     /// Images of a batched tile: the call runs once per image (`bptr`
     /// fields advance), 1 for unbatched calls.
@@ -215,7 +218,7 @@ pub struct RequantTable {
     pub rows: Vec<RequantRow>,
 }
 
-#[derive(Serialize)]
+#[derive(Clone, PartialEq, Eq, Serialize)]
 pub struct RequantRow {
     pub scale: u32,
     pub shift: u8,

@@ -3,9 +3,11 @@
 //! context ([`context`]); every byte of C comes from the tera templates in
 //! `templates/c/`, embedded at build time and overridable by a directory.
 //!
-//! The emitted `network.c` has one statement per Program job, in job order,
-//! each preceded by a job-log call (`job <index> <kind>`), so the host build's
-//! log can be compared line by line with the Program.
+//! The emitted `network.c` runs the Program's jobs in job order, each
+//! preceded by a job-log call (`job <index> <kind>`), so the host build's
+//! log can be compared line by line with the Program. Repeated tiles are
+//! `for` loops whose fields are affine in the iteration ([`schedule`]);
+//! expanding them gives back the Program's job sequence exactly.
 
 mod context;
 pub mod host;
@@ -17,6 +19,7 @@ mod render;
 mod runtime;
 mod runtime_rs;
 mod rust;
+pub mod schedule;
 mod weights;
 
 use gapc_ir::Graph;
@@ -139,7 +142,22 @@ pub fn emit_c(
         None => None,
     };
     let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)?;
-    let ctx = context::build(program, graph, numbers.as_ref(), opts, &blob)?;
+    let mut sched = schedule::Schedule::new(context::C_VARY);
+    let mut ctx = context::build(
+        program,
+        graph,
+        numbers.as_ref(),
+        opts,
+        &blob,
+        &mut |_, j| {
+            let loopable = context::loopable(&j);
+            let (v, text) = context::job_value(&j)?;
+            sched.push(v, text, loopable);
+            Ok(())
+        },
+    )?;
+    context::set_steps(&mut ctx, &mut sched);
+    drop(sched);
     let templates = render::Templates::load(opts.template_dir.as_deref())?;
     let mut files = Vec::new();
     for (path, template) in render::OUTPUTS {
@@ -155,6 +173,56 @@ pub fn emit_c(
         files.push((PathBuf::from(path), text.as_bytes().to_vec()));
     }
     Ok(files)
+}
+
+/// The C schedule of `program` (see [`schedule`]): (jobs, job statements,
+/// loops), after checking the invariant that expanding the loops gives back
+/// every job's render data in order. For tests and measurements.
+pub fn check_c_schedule(
+    program: &Program,
+    graph: &Graph,
+    quant: Option<&QuantizedGraph>,
+    opts: &EmitOptions,
+) -> Result<(usize, usize, usize), String> {
+    let numbers = match quant {
+        Some(q) => Some(numbers::Numbers::new(q, graph)?),
+        None => None,
+    };
+    let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)
+        .map_err(|e| e.to_string())?;
+    let mut sched = schedule::Schedule::new(context::C_VARY);
+    let mut want = Vec::new();
+    let mut ctx = context::build(
+        program,
+        graph,
+        numbers.as_ref(),
+        opts,
+        &blob,
+        &mut |_, j| {
+            let loopable = context::loopable(&j);
+            let (v, text) = context::job_value(&j)?;
+            want.push(v.clone());
+            sched.push(v, text, loopable);
+            Ok(())
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    context::set_steps(&mut ctx, &mut sched);
+    let got = sched.expand();
+    if got.len() != want.len() {
+        return Err(format!(
+            "{} jobs expanded, {} pushed",
+            got.len(),
+            want.len()
+        ));
+    }
+    for (i, ((shape, holes), w)) in got.iter().zip(&want).enumerate() {
+        let v = sched.rebuild(*shape, holes);
+        if &v != w {
+            return Err(format!("job {i}: expanded {v}, the Program's is {w}"));
+        }
+    }
+    Ok((want.len(), ctx.statements, ctx.loops))
 }
 
 /// Renders `program` into the files of the `OUT/rust/` crate: a `no_std`

@@ -84,6 +84,55 @@ fn hex_filter(v: &tera::Value, _args: &HashMap<String, tera::Value>) -> tera::Re
     Ok(tera::Value::String(format!("{n:#x}")))
 }
 
+/// An integer the schedule may vary in a loop: a number, or
+/// `{"base": b, "terms": [[depth, delta], ...]}` (`schedule::Event`).
+/// Rendered as `lit(b)` or `(lit(b) + lit(d) * var(depth) - ...)`.
+pub fn affine(
+    v: &tera::Value,
+    filter: &str,
+    lit: &dyn Fn(u64) -> String,
+    var: &dyn Fn(u64) -> String,
+) -> tera::Result<tera::Value> {
+    let bad = || {
+        tera::Error::msg(format!(
+            "{filter}: {v} is not an unsigned integer or a loop term"
+        ))
+    };
+    if let Some(n) = v.as_u64() {
+        return Ok(tera::Value::String(lit(n)));
+    }
+    let base = v.get("base").and_then(|b| b.as_u64()).ok_or_else(bad)?;
+    let mut s = format!("({}", lit(base));
+    for t in v.get("terms").and_then(|t| t.as_array()).ok_or_else(bad)? {
+        let (Some(depth), Some(delta)) = (
+            t.get(0).and_then(|x| x.as_u64()),
+            t.get(1).and_then(|x| x.as_i64()),
+        ) else {
+            return Err(bad());
+        };
+        let sign = if delta < 0 { '-' } else { '+' };
+        s.push_str(&format!(
+            " {sign} {} * {}",
+            lit(delta.unsigned_abs()),
+            var(depth)
+        ));
+    }
+    s.push(')');
+    Ok(tera::Value::String(s))
+}
+
+/// `{{ n | u }}`: a C unsigned decimal (`12u`, or a loop expression).
+fn u_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
+    affine(v, "u", &|n| format!("{n}u"), &|d| format!("gapc_k{d}"))
+}
+
+/// `{{ n | hexu }}`: a C unsigned hex literal (`0x100u`, or a loop expression).
+fn hexu_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
+    affine(v, "hexu", &|n| format!("{n:#x}u"), &|d| {
+        format!("gapc_k{d}")
+    })
+}
+
 /// Full message of a tera error (its causes carry the line and the reason).
 fn describe(e: &tera::Error) -> String {
     let mut s = e.to_string();
@@ -101,6 +150,8 @@ impl Templates {
         let mut tera = tera::Tera::default();
         tera.autoescape_on(vec![]);
         tera.register_filter("hex", hex_filter);
+        tera.register_filter("u", u_filter);
+        tera.register_filter("hexu", hexu_filter);
         for (name, text) in EMBEDDED {
             let over = match dir {
                 Some(d) => {

@@ -10,6 +10,7 @@
 use crate::context::{self, Context, JobCtx};
 use crate::kernels::{Field, KernelCall, Region};
 use crate::numbers::Numbers;
+use crate::schedule::{Event, Schedule};
 use crate::weights::{self, Blob};
 use crate::{names, CodegenError, EmitOptions, WeightsMode};
 use gapc_ir::Graph;
@@ -73,6 +74,11 @@ struct RustCtx {
     inputs: Vec<IoRs>,
     outputs: Vec<IoRs>,
     chunks: Vec<Chunk>,
+    /// Job statements and loops of the schedule.
+    statements: usize,
+    loops: usize,
+    /// Every distinct requantizer table, module-level `static`s.
+    tables: Vec<TableRs>,
     stubbed: usize,
     /// Kernels of the template's own (gapc-rt has none) this schedule calls.
     support: Vec<&'static str>,
@@ -101,10 +107,21 @@ struct IoRs {
 }
 
 #[derive(Serialize)]
+struct TableRs {
+    name: String,
+    rows: Vec<crate::kernels::RequantRow>,
+}
+
+/// Consecutive top-level statements (loops whole) of one generated function.
+#[derive(Serialize)]
 struct Chunk {
     index: usize,
-    jobs: Vec<JobRs>,
+    events: Vec<Event>,
 }
+
+/// Key names of [`JobRs`] whose integers may vary inside a loop (rendered
+/// through the `ix`/`hex` filters of lib.rs.tera).
+const RUST_VARY: &[&str] = &["index", "src_offset", "dst_offset", "offset", "ne16_slot"];
 
 #[derive(Serialize)]
 struct JobRs {
@@ -175,11 +192,14 @@ struct KernelRs {
     kernel_name: String,
     reason: String,
     cores: u32,
-    slot: u32,
+    ne16_slot: u32,
     batch: u64,
     /// The runtime calls of the job, in order (several for a concat).
     calls: Vec<CallRs>,
+    /// The call's requantizer table (hoisted as `table_name`).
+    #[serde(skip)]
     table: Vec<crate::kernels::RequantRow>,
+    table_name: String,
     shift: Option<Region>,
 }
 
@@ -241,8 +261,7 @@ pub fn emit(
         None => None,
     };
     let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)?;
-    let ctx = context::build(program, graph, numbers.as_ref(), opts, &blob)?;
-    let rctx = build(program, &ctx, &blob, opts, rt_path)?;
+    let rctx = build(program, graph, numbers.as_ref(), &blob, opts, rt_path)?;
     let tera = load_templates(opts)?;
     let c = tera::Context::from_serialize(&rctx).map_err(|e| template_err("context", &e))?;
     let mut files = Vec::new();
@@ -268,18 +287,24 @@ fn template_err(name: &str, e: &tera::Error) -> CodegenError {
     }
 }
 
-/// `{{ n | hex }}`: `0x` and lower-case hex digits.
+/// `{{ n | hex }}`: a `u64` in hex (`0x100`, or a loop expression over the
+/// `u32` counters `k<depth>`).
 fn hex_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
-    let n = v
-        .as_u64()
-        .ok_or_else(|| tera::Error::msg(format!("hex: {v} is not an unsigned integer")))?;
-    Ok(tera::Value::String(format!("{n:#x}")))
+    crate::render::affine(v, "hex", &|n| format!("{n:#x}"), &|d| {
+        format!("k{d} as u64")
+    })
+}
+
+/// `{{ n | ix }}`: a `u32` in decimal (`12`, or a loop expression).
+fn ix_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
+    crate::render::affine(v, "ix", &|n| n.to_string(), &|d| format!("k{d}"))
 }
 
 fn load_templates(opts: &EmitOptions) -> Result<tera::Tera, CodegenError> {
     let mut tera = tera::Tera::default();
     tera.autoescape_on(vec![]);
     tera.register_filter("hex", hex_filter);
+    tera.register_filter("ix", ix_filter);
     for (name, text) in EMBEDDED {
         let over = match &opts.template_dir {
             Some(d) => {
@@ -305,11 +330,63 @@ fn load_templates(opts: &EmitOptions) -> Result<tera::Tera, CodegenError> {
 
 fn build(
     p: &Program,
-    ctx: &Context,
+    g: &Graph,
+    numbers: Option<&Numbers>,
     blob: &Blob,
     opts: &EmitOptions,
     rt_path: &str,
 ) -> Result<RustCtx, CodegenError> {
+    let mut sched = Schedule::new(RUST_VARY);
+    let mut stubbed = 0;
+    let mut support: Vec<&'static str> = Vec::new();
+    let mut tables: Vec<TableRs> = Vec::new();
+    let ctx: Context = context::build(p, g, numbers, opts, blob, &mut |job, j| {
+        let mut r = job_rs(p, job, &j)?;
+        let mut loopable = true;
+        if let Some(k) = r.kernel.as_mut() {
+            if k.call == "missing" {
+                stubbed += 1;
+                loopable = false;
+            }
+            if k.call == "fork" {
+                support.extend(
+                    k.calls
+                        .iter()
+                        .map(|c| c.entry)
+                        .filter(|e| LOCAL_KERNELS.contains(e)),
+                );
+            }
+            if !k.table.is_empty() {
+                let n = match tables.iter().position(|t| t.rows == k.table) {
+                    Some(n) => n,
+                    None => {
+                        tables.push(TableRs {
+                            name: format!("RQ_{}", tables.len()),
+                            rows: k.table.clone(),
+                        });
+                        tables.len() - 1
+                    }
+                };
+                k.table_name = tables[n].name.clone();
+            }
+        }
+        let text = std::mem::take(&mut r.text);
+        let v = tera::to_value(&r).map_err(|e| CodegenError::Template {
+            name: "lib.rs.tera".into(),
+            message: format!("job j{}: {e}", j.index),
+        })?;
+        let mut v = v;
+        if let Some(m) = v.as_object_mut() {
+            m.remove("text");
+        }
+        sched.push(v, text, loopable);
+        Ok(())
+    })?;
+    sched.compress();
+    let events = sched.events();
+    drop(sched);
+    let statements = events.iter().filter(|e| e.what == "job").count();
+    let loops = events.iter().filter(|e| e.what == "open").count();
     let level_bytes = |name: &str| {
         ctx.levels
             .iter()
@@ -345,30 +422,33 @@ fn build(
             }
         })
         .collect();
-    let mut jobs = Vec::new();
-    let mut stubbed = 0;
-    for ((_, job), j) in p.jobs.iter().zip(&ctx.jobs) {
-        let r = job_rs(p, job, j)?;
-        if r.kernel.as_ref().is_some_and(|k| k.call == "missing") {
-            stubbed += 1;
-        }
-        jobs.push(r);
-    }
-    let mut support: Vec<&'static str> = jobs
-        .iter()
-        .filter_map(|j| j.kernel.as_ref())
-        .filter(|k| k.call == "fork")
-        .flat_map(|k| k.calls.iter().map(|c| c.entry))
-        .filter(|e| LOCAL_KERNELS.contains(e))
-        .collect();
     support.sort_unstable();
     support.dedup();
-    let mut chunks = Vec::new();
-    let mut rest = jobs.into_iter().peekable();
-    while rest.peek().is_some() {
+    // Functions of about JOBS_PER_FN job statements, split between top-level
+    // statements.
+    let mut chunks: Vec<Chunk> = Vec::new();
+    let mut cur: Vec<Event> = Vec::new();
+    let mut in_chunk = 0;
+    let mut depth = 0usize;
+    for e in events {
+        match e.what {
+            "open" => depth += 1,
+            "close" => depth -= 1,
+            _ => in_chunk += 1,
+        }
+        cur.push(e);
+        if depth == 0 && in_chunk >= JOBS_PER_FN {
+            chunks.push(Chunk {
+                index: chunks.len(),
+                events: std::mem::take(&mut cur),
+            });
+            in_chunk = 0;
+        }
+    }
+    if !cur.is_empty() {
         chunks.push(Chunk {
             index: chunks.len(),
-            jobs: rest.by_ref().take(JOBS_PER_FN).collect(),
+            events: cur,
         });
     }
     Ok(RustCtx {
@@ -387,6 +467,9 @@ fn build(
         inputs: io(&ctx.inputs),
         outputs: io(&ctx.outputs),
         chunks,
+        statements,
+        loops,
+        tables,
         stubbed,
         support,
     })
@@ -437,10 +520,11 @@ fn kernel_rs(p: &Program, k: &Kernel, call: &KernelCall) -> KernelRs {
         kernel_name: rust_str(k.kernel.name()),
         reason: rust_str(&call.reason),
         cores: call.cores,
-        slot: call.slot,
+        ne16_slot: call.slot,
         batch: call.batch,
         calls: Vec::new(),
         table: Vec::new(),
+        table_name: String::new(),
         shift: call.ne16_shift.clone(),
     };
     let calls: Result<Vec<CallRs>, String> = match call.call {

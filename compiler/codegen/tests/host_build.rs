@@ -205,21 +205,43 @@ fn emit_is_deterministic() {
     }
 }
 
+/// The loop invariant on real programs: expanding the compressed schedule
+/// gives back every job's render data in Program order; and the loops pay.
 #[test]
-fn one_statement_per_job_in_order() {
-    let (g, p) = plan_model(
-        "models/thirdparty/tf2onnx_cnn/model.onnx",
-        &[("unk__617", 1)],
-    );
-    let files = emit_c(&p, &g, None, &schedule_only("cnn", WeightsMode::CArrays)).unwrap();
-    let c = file(&files, "network.c");
-    let logged: Vec<String> = c
-        .lines()
-        .filter_map(|l| l.trim().strip_prefix("GAPC_CG_LOG_JOB("))
-        .map(|l| l.split('u').next().unwrap().to_string())
-        .collect();
-    let want: Vec<String> = (0..p.jobs.len()).map(|i| i.to_string()).collect();
-    assert_eq!(logged, want);
+fn loops_expand_to_the_program_jobs() {
+    let cases: &[(&str, &[(&str, usize)])] = &[
+        ("models/ops/cases/conv_3x3_pad1_bias/model.onnx", &[]),
+        (
+            "models/thirdparty/tf2onnx_cnn/model.onnx",
+            &[("unk__617", 1)],
+        ),
+        ("models/onnx/tinydevo_240x180_patchifier.onnx", &[]),
+    ];
+    for (model, dims) in cases {
+        let (g, p) = plan_model(model, dims);
+        let opts = schedule_only("net", WeightsMode::Binary);
+        let (jobs, statements, loops) = gapc_codegen::check_c_schedule(&p, &g, None, &opts)
+            .unwrap_or_else(|e| panic!("{model}: {e}"));
+        assert_eq!(jobs, p.jobs.len());
+        eprintln!("{model}: {jobs} jobs -> {statements} statements in {loops} loops");
+        if jobs > 10_000 {
+            // Schedule-only TinyDEVO: 13,615 jobs in about 6,000 statements.
+            assert!(
+                statements * 2 < jobs,
+                "{model}: {statements} statements for {jobs} jobs"
+            );
+        }
+        // Every job-log call either names a job or is in a loop.
+        let files = emit_c(&p, &g, None, &opts).unwrap();
+        let c = file(&files, "network.c");
+        let logs = c.matches("GAPC_CG_LOG_JOB(").count();
+        assert_eq!(logs, statements, "{model}");
+        assert_eq!(
+            c.matches("    for (uint32_t gapc_k").count(),
+            loops,
+            "{model}"
+        );
+    }
 }
 
 #[test]
