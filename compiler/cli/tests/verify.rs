@@ -103,6 +103,94 @@ fn tinydevo_update_verifies_bit_exact() {
     assert!(line.contains("3 outputs"), "{line}");
 }
 
+/// One sample of an update graph at its real size: the committed patch graph
+/// (`models/data/<name>/graph_<edges>.npz`, index arrays without a sample
+/// axis) and seeded uniform [-2, 2) features `net`/`inp` [1,E,d] and `corr`
+/// [1,E,c], written as a verify-input npz into `dir`.
+fn full_graph_sample(name: &str, edges: usize, d: usize, c: usize, dir: &Path) -> PathBuf {
+    let graph =
+        std::fs::read(repo().join(format!("models/data/{name}/graph_{edges}.npz"))).unwrap();
+    let mut arrays = Vec::new();
+    for (k, t) in gapc_tensorio::read_npz(&graph).unwrap() {
+        if ["nbr_prev", "nbr_next", "grp_patch", "grp_pair"].contains(&k.as_str()) {
+            arrays.push((k, t.reshaped(vec![1, edges]).unwrap()));
+        }
+    }
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        ((state >> 40) as f32 / (1u64 << 24) as f32) * 4.0 - 2.0
+    };
+    for (k, width) in [("net", d), ("inp", d), ("corr", c)] {
+        let v: Vec<f32> = (0..edges * width).map(|_| uniform()).collect();
+        arrays.push((
+            k.into(),
+            gapc_ir::Tensor::from_f32(vec![1, edges, width], v).unwrap(),
+        ));
+    }
+    let path = dir.join(format!("{name}_{edges}.npz"));
+    std::fs::write(&path, gapc_tensorio::write_npz(&arrays).unwrap()).unwrap();
+    path
+}
+
+/// TinyDEVO's update graph at its real size (4,848 edges, 70,414 jobs in
+/// about 5,000 loop statements; its ConstantOfShape buffers are too big to
+/// fold and run as fills), calibrated on the committed 424-edge samples.
+/// Measured: ~N min on this machine (plain, ASan/UBSan and the Rust crate).
+#[test]
+#[ignore = "minutes; run with --ignored"]
+fn tinydevo_update_full_graph_verifies_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = full_graph_sample("tinydevo_update", 4848, 96, 441, dir.path());
+    let calib = repo().join("models/data/tinydevo_update/calib.npz");
+    let s = compile_verify(
+        "models/onnx/tinydevo_update.onnx",
+        &[
+            "--l3-bytes",
+            "32M",
+            "--calib",
+            calib.to_str().unwrap(),
+            "--verify-input",
+            input.to_str().unwrap(),
+        ],
+    );
+    let line = verified_line(&s);
+    assert!(
+        line.contains("3 outputs") && line.contains("70414 jobs"),
+        "{line}"
+    );
+}
+
+/// DEVO's update graph at its real size: 47,712 edges, 3,586,620 jobs, L3
+/// of 512 MB (336 MB used). Calibrated and verified on one full-size sample
+/// (the real patch graph, seeded features). Measured on this machine
+/// (2 shared cores): ~N min, peak RSS ~N GB. Run with
+/// `cargo test --release -p gapc-cli --test verify -- --ignored devo_update_full`.
+#[test]
+#[ignore = "about an hour; run with --ignored"]
+fn devo_update_full_graph_verifies_bit_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = full_graph_sample("devo_update", 47712, 384, 882, dir.path());
+    let s = compile_verify(
+        "models/onnx/devo_update.onnx",
+        &[
+            "--l3-bytes",
+            "512M",
+            "--calib",
+            input.to_str().unwrap(),
+            "--verify-input",
+            input.to_str().unwrap(),
+        ],
+    );
+    let line = verified_line(&s);
+    assert!(
+        line.contains("3 outputs") && line.contains("3586620 jobs"),
+        "{line}"
+    );
+}
+
 /// The checker itself can fail: one flipped weight byte must be reported as
 /// an output mismatch naming the output.
 #[test]

@@ -68,7 +68,7 @@ pub fn mapped_kernels() -> &'static [MappedKernel] {
         MappedKernel {
             kernel: "ClusterDataMove",
             runtime: "gapc_cg_copy_nd (network_support.c)",
-            covers: "Transpose, Reshape/Flatten/Squeeze/Unsqueeze/Identity",
+            covers: "Transpose, Reshape/Flatten/Squeeze/Unsqueeze/Identity; ConstantOfShape (gapc_cg_fill)",
         },
     ]
 }
@@ -890,6 +890,9 @@ fn map(
         KernelKind::ClusterDataMove if matches!(op, Some(Op::Gather { .. })) => {
             gather(p, g, k, op, c)?
         }
+        KernelKind::ClusterDataMove if matches!(op, Some(Op::ConstantOfShape { .. })) => {
+            fill(p, k, op, c)?
+        }
         KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
         KernelKind::ClusterFcF16 => {
             let (x, w, par, y) = weighted()?;
@@ -1342,6 +1345,40 @@ fn concat(
     c.call = "copies";
     c.entry = "gapc_cg_copy_nd";
     c.args_type = "gapc_cg_copy_args_t";
+    Ok(())
+}
+
+/// ConstantOfShape too large to fold (DEVO's scatter buffers at 47,712
+/// edges): the output tile filled with the value in its storage type.
+fn fill(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Result<(), String> {
+    let Some(Op::ConstantOfShape { value }) = op else {
+        return Err("not a ConstantOfShape".into());
+    };
+    let y = operand(p, k, OperandRole::Output(0)).ok_or("no output operand")?;
+    let elem = y.dtype.size_bytes() as u64;
+    if !contiguous(y.shape, y.strides, elem) {
+        return Err("fill of a non-contiguous tile".into());
+    }
+    let v = match value.data().to_f64_vec().as_slice() {
+        [v] => *v,
+        _ => return Err("ConstantOfShape value is not one element".into()),
+    };
+    let bits: u32 = match y.dtype {
+        DType::F32 => (v as f32).to_bits(),
+        DType::F16 => u32::from(half::f16::from_f32(v as f32).to_bits()),
+        DType::BF16 => u32::from(half::bf16::from_f32(v as f32).to_bits()),
+        DType::I32 if v.fract() == 0.0 && v.abs() <= f64::from(i32::MAX) => v as i32 as u32,
+        d => return Err(format!("fill of {d} storage")),
+    };
+    c.call = "fork";
+    c.args_type = "gapc_cg_fill_args_t";
+    c.entry = "gapc_cg_fill";
+    c.fields = vec![
+        ptr("dst", "uint8_t", y.level, y.offset),
+        int("n", y.shape.iter().product()),
+        int("elem_bytes", elem),
+        int("bits", u64::from(bits)),
+    ];
     Ok(())
 }
 

@@ -28,6 +28,7 @@ const LOCAL_KERNELS: &[&str] = &[
     "instancenorm_f16",
     "fc_f16_packed",
     "scatter_elements_f16",
+    "fill",
 ];
 
 /// Jobs per generated function (keeps each function small for rustc).
@@ -633,6 +634,7 @@ fn translate(
         "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
         "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
+        "gapc_cg_fill_args_t" => ("Fill", "fill", "dst"),
         "gapc_scatter_elements_f16_args_t" => ("ScatterElementsF16", "scatter_elements_f16", "y"),
         other => return Err(format!("no gapc-rt mapping for {other}")),
     };
@@ -894,6 +896,7 @@ fn translate(
             fields.push(slice("params", must(slot("bias", false)?, "bias")?));
             ints(&["m", "k", "n"], &mut fields)?;
         }
+        "Fill" => ints(&["n", "elem_bytes", "bits"], &mut fields)?,
         "Gather" => {
             fields.push(slice("table", must(slot("table", false)?, "table")?));
             fields.push(slice("idx", must(slot("idx", false)?, "idx")?));

@@ -106,10 +106,6 @@ impl Schedule {
         }
     }
 
-    pub fn len(&self) -> usize {
-        self.shapes.len()
-    }
-
     /// Appends the next job's render data. A job that is not `loopable`
     /// (an aborting stub) gets a shape of its own and stays a single statement.
     pub fn push(&mut self, value: Value, text: String, loopable: bool) {
@@ -228,12 +224,11 @@ impl Schedule {
     /// hole values). Equal to the pushed jobs (the module invariant).
     pub fn expand(&self) -> Vec<(usize, Vec<u64>)> {
         let mut out = Vec::new();
-        let mut off = Vec::new();
-        self.expand_into(&self.steps, &mut off, &mut out);
+        self.expand_into(&self.steps, &[], &mut out);
         out
     }
 
-    fn expand_into(&self, steps: &[Step], add: &mut Vec<i64>, out: &mut Vec<(usize, Vec<u64>)>) {
+    fn expand_into(&self, steps: &[Step], add: &[i64], out: &mut Vec<(usize, Vec<u64>)>) {
         // `add`: per hole of `steps` in order, what the enclosing iterations add.
         let mut at = 0;
         for s in steps {
@@ -254,10 +249,10 @@ impl Schedule {
                     deltas,
                 } => {
                     for k in 0..*count as i64 {
-                        let mut inner: Vec<i64> = (0..h)
+                        let inner: Vec<i64> = (0..h)
                             .map(|t| add.get(at + t).copied().unwrap_or(0) + k * deltas[t])
                             .collect();
-                        self.expand_into(body, &mut inner, out);
+                        self.expand_into(body, &inner, out);
                     }
                 }
             }

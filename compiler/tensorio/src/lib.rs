@@ -125,8 +125,37 @@ where
     writer.finish()
 }
 
+/// Serialises (name, tensor) pairs as an uncompressed `.npz` archive
+/// (readable by [`read_npz`] and NumPy), in the given order.
+pub fn write_npz(arrays: &[(String, Tensor)]) -> Result<Vec<u8>, TensorIoError> {
+    use std::io::Write;
+    let mut zip = npyz::zip::ZipWriter::new(Cursor::new(Vec::new()));
+    let opts = npyz::zip::write::FileOptions::default()
+        .compression_method(npyz::zip::CompressionMethod::Stored)
+        .large_file(true);
+    let bad = |e: String| TensorIoError::BadNpz(e);
+    for (name, t) in arrays {
+        zip.start_file(npyz::npz::file_name_from_array_name(name), opts)
+            .map_err(|e| bad(format!("array '{name}': {e}")))?;
+        zip.write_all(&write_npy(t)?)
+            .map_err(|e| bad(format!("array '{name}': {e}")))?;
+    }
+    let out = zip.finish().map_err(|e| bad(e.to_string()))?;
+    Ok(out.into_inner())
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn npz_round_trips() {
+        let a = Tensor::from_f32(vec![2, 3], vec![0.5, -1.0, 2.0, 3.5, 4.0, -0.25]).unwrap();
+        let b = Tensor::from_i64(vec![3], vec![7, -8, 9]).unwrap();
+        let bytes = write_npz(&[("net".into(), a.clone()), ("idx".into(), b.clone())]).unwrap();
+        let mut back = read_npz(&bytes).unwrap();
+        back.sort_by(|x, y| x.0.cmp(&y.0));
+        assert_eq!(back, vec![("idx".into(), b), ("net".into(), a)]);
+    }
+
     use super::*;
 
     #[test]
