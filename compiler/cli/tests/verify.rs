@@ -138,7 +138,8 @@ fn full_graph_sample(name: &str, edges: usize, d: usize, c: usize, dir: &Path) -
 /// TinyDEVO's update graph at its real size (4,848 edges, 70,414 jobs in
 /// about 5,000 loop statements; its ConstantOfShape buffers are too big to
 /// fold and run as fills), calibrated on the committed 424-edge samples.
-/// Measured: ~N min on this machine (plain, ASan/UBSan and the Rust crate).
+/// Measured: 6 min on this machine (2 shared cores, loaded; plain, ASan/UBSan
+/// and the Rust crate; peak RSS 0.8 GB).
 #[test]
 #[ignore = "minutes; run with --ignored"]
 fn tinydevo_update_full_graph_verifies_bit_exact() {

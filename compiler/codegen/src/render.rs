@@ -86,12 +86,15 @@ fn hex_filter(v: &tera::Value, _args: &HashMap<String, tera::Value>) -> tera::Re
 
 /// An integer the schedule may vary in a loop: a number, or
 /// `{"base": b, "terms": [[depth, delta], ...]}` (`schedule::Event`).
-/// Rendered as `lit(b)` or `(lit(b) + lit(d) * var(depth) - ...)`.
+/// Rendered as `lit(b)` or `(lit(b) + lit(d) * var(depth) - ...)` (without
+/// the parentheses when `paren` is false: Rust warns about them in its
+/// argument positions, where a sum needs none).
 pub fn affine(
     v: &tera::Value,
     filter: &str,
     lit: &dyn Fn(u64) -> String,
     var: &dyn Fn(u64) -> String,
+    paren: bool,
 ) -> tera::Result<tera::Value> {
     let bad = || {
         tera::Error::msg(format!(
@@ -102,7 +105,7 @@ pub fn affine(
         return Ok(tera::Value::String(lit(n)));
     }
     let base = v.get("base").and_then(|b| b.as_u64()).ok_or_else(bad)?;
-    let mut s = format!("({}", lit(base));
+    let mut s = format!("{}{}", if paren { "(" } else { "" }, lit(base));
     for t in v.get("terms").and_then(|t| t.as_array()).ok_or_else(bad)? {
         let (Some(depth), Some(delta)) = (
             t.get(0).and_then(|x| x.as_u64()),
@@ -117,20 +120,32 @@ pub fn affine(
             var(depth)
         ));
     }
-    s.push(')');
+    if paren {
+        s.push(')');
+    }
     Ok(tera::Value::String(s))
 }
 
 /// `{{ n | u }}`: a C unsigned decimal (`12u`, or a loop expression).
 fn u_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
-    affine(v, "u", &|n| format!("{n}u"), &|d| format!("gapc_k{d}"))
+    affine(
+        v,
+        "u",
+        &|n| format!("{n}u"),
+        &|d| format!("gapc_k{d}"),
+        true,
+    )
 }
 
 /// `{{ n | hexu }}`: a C unsigned hex literal (`0x100u`, or a loop expression).
 fn hexu_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
-    affine(v, "hexu", &|n| format!("{n:#x}u"), &|d| {
-        format!("gapc_k{d}")
-    })
+    affine(
+        v,
+        "hexu",
+        &|n| format!("{n:#x}u"),
+        &|d| format!("gapc_k{d}"),
+        true,
+    )
 }
 
 /// Full message of a tera error (its causes carry the line and the reason).

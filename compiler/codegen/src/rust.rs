@@ -291,14 +291,18 @@ fn template_err(name: &str, e: &tera::Error) -> CodegenError {
 /// `{{ n | hex }}`: a `u64` in hex (`0x100`, or a loop expression over the
 /// `u32` counters `k<depth>`).
 fn hex_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
-    crate::render::affine(v, "hex", &|n| format!("{n:#x}"), &|d| {
-        format!("k{d} as u64")
-    })
+    crate::render::affine(
+        v,
+        "hex",
+        &|n| format!("{n:#x}"),
+        &|d| format!("k{d} as u64"),
+        false,
+    )
 }
 
 /// `{{ n | ix }}`: a `u32` in decimal (`12`, or a loop expression).
 fn ix_filter(v: &tera::Value, _: &HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
-    crate::render::affine(v, "ix", &|n| n.to_string(), &|d| format!("k{d}"))
+    crate::render::affine(v, "ix", &|n| n.to_string(), &|d| format!("k{d}"), false)
 }
 
 fn load_templates(opts: &EmitOptions) -> Result<tera::Tera, CodegenError> {
