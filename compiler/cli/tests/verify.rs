@@ -164,13 +164,17 @@ fn tinydevo_update_full_graph_verifies_bit_exact() {
     );
 }
 
-/// DEVO's update graph at its real size: 47,712 edges, 3,586,620 jobs, L3
-/// of 512 MB (336 MB used). Calibrated and verified on one full-size sample
-/// (the real patch graph, seeded features). Measured on this machine
-/// (2 shared cores): ~N min, peak RSS ~N GB. Run with
+/// DEVO's update graph at its real size: 47,712 edges, 3,586,620 jobs in
+/// 8,585 loop statements (2.5 MB network.c), L3 of 512 MB (336 MB used).
+/// Calibrated and verified on one full-size sample (the real patch graph,
+/// seeded features). Measured on this machine (2 cores shared with other
+/// jobs): plan + calibration + emission 13 min (2 GB peak RSS), reference and
+/// plain build 6 min, plain run 19 min (bit-exact, job log equal); the
+/// ASan/UBSan build/run and the Rust crate (8 min release build) add well
+/// over half an hour. Run with
 /// `cargo test --release -p gapc-cli --test verify -- --ignored devo_update_full`.
 #[test]
-#[ignore = "about an hour; run with --ignored"]
+#[ignore = "over an hour; run with --ignored"]
 fn devo_update_full_graph_verifies_bit_exact() {
     let dir = tempfile::tempdir().unwrap();
     let input = full_graph_sample("devo_update", 47712, 384, 882, dir.path());
