@@ -1,6 +1,7 @@
 # gapc runtime-c: host build and unit tests.
 #   make -C runtime-c test    plain -O2 build + tests, then ASan/UBSan build + tests
-#   make -C runtime-c riscv-test  the same tests cross-built for rv32imafc, run under qemu
+#   make -C runtime-c riscv-test  the same tests cross-built for rv32imafc, run under qemu,
+#                                 plus a compile-only build of the GAP9 NE16 driver
 # Needs only gcc (or any C11 compiler with -fsanitize) and make; riscv-test
 # also needs the RISC-V packages named in riscv/rv32.mk.
 
@@ -12,8 +13,8 @@ FPFLAGS := -ffp-contract=off -fno-fast-math
 CFLAGS_COMMON := $(CSTD) $(WARN) -O2 $(FPFLAGS) -DGAPC_HOST -Iinclude
 SANFLAGS := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g
 
-SRCS  := src/numerics.c src/pmsis_host.c src/kernels_int8.c src/kernels_f16.c src/ne16_host.c
-TESTS := test_vectors test_pmsis test_kernels
+SRCS  := src/numerics.c src/pmsis_host.c src/kernels_int8.c src/kernels_f16.c src/ne16_host.c src/ne16_hal.c
+TESTS := test_vectors test_pmsis test_kernels test_ne16
 HDRS  := $(wildcard include/*.h) tests/gapc_test.h
 
 BUILD := build
@@ -73,9 +74,15 @@ test: test-plain test-sanitize
 	p=$$(($$1+$$3)); f=$$(($$2+$$4)); \
 	echo "$$p passed, $$f failed"; [ $$f -eq 0 ]
 
+# The GAP9 side of the NE16 driver (MMIO, no GAPC_HOST, no SDK headers):
+# compile-only for rv32imafc.
+$(BUILD)/riscv/ne16_hal_gap9.o: src/ne16_hal.c $(HDRS) riscv/rv32.mk
+	@mkdir -p $(@D)
+	$(RV_CC) $(CSTD) $(WARN) -O2 $(FPFLAGS) -Iinclude $(RV_CFLAGS) -c -o $@ $<
+
 # Same sources, same tests, same expected hashes as the host build: passing
 # means the numerics are bit-identical on RV32 with its FPU.
-riscv-test: $(addprefix $(BUILD)/riscv/,$(TESTS))
+riscv-test: $(BUILD)/riscv/ne16_hal_gap9.o $(addprefix $(BUILD)/riscv/,$(TESTS))
 	$(call run_variant,riscv)
 	@set -- $$(cat $(BUILD)/riscv/summary); \
 	echo "$$1 passed, $$2 failed"; [ $$2 -eq 0 ]

@@ -1,5 +1,5 @@
 /*
- * gapc cluster kernels and the NE16 host model.
+ * gapc cluster kernels, the NE16 functional oracle and the NE16 driver.
  *
  * Cluster kernels take one argument struct and are written to be the entry
  * of pi_cl_team_fork(n, kernel, &args): each core computes the output rows
@@ -115,7 +115,7 @@ typedef struct {
 /* int8 Clip (ReLU6 and friends) on the input's grid; splits elements. */
 void gapc_clip_i8(void *args);
 
-/* ---------------------------------------------------------- NE16 host ---- */
+/* ---------------------------------------------------------- NE16 ------- */
 
 typedef enum {
     GAPC_NE16_CONV3X3 = 0,
@@ -124,10 +124,27 @@ typedef enum {
     GAPC_NE16_LINEAR = 3
 } gapc_ne16_mode_t;
 
-/* A functional NE16 job (not register-level): uint8 HWC input, int8 OHWI
- * weights (unpacked), per-channel normquant with the bias folded in
- * (gapc_ne16_fold), int8 or uint8 output per norm[0].out. Linear: in is
- * [in_c], out [out_c], weights [out_c][in_c]. Depthwise: in_c == out_c. */
+enum {
+    GAPC_NE16_OK = 0,
+    GAPC_NE16_BAD_MODE = -1,
+    GAPC_NE16_BAD_STRIDE = -2,
+    GAPC_NE16_BAD_PADDING = -3,
+    GAPC_NE16_BAD_SHAPE = -4,
+    GAPC_NE16_BAD_NORM = -5,
+    GAPC_NE16_BAD_SLOT = -6,
+    GAPC_NE16_SLOT_BUSY = -7,
+    /* Host register model only: a register value it does not model. */
+    GAPC_NE16_BAD_REGS = -8,
+    /* Host register model only: a bus address outside every known region. */
+    GAPC_NE16_BAD_ADDR = -9
+};
+
+/* The functional NE16 oracle (ne16_host.c): what a job computes, bit for
+ * bit, from unpacked operands; the unit tests compare the register path
+ * against it. uint8 HWC input, int8 OHWI weights (unpacked), per-channel
+ * normquant with the bias folded in (gapc_ne16_fold), int8 or uint8 output
+ * per norm[0].out. Linear: in is [in_c], out [out_c], weights
+ * [out_c][in_c]. Depthwise: in_c == out_c. */
 typedef struct {
     gapc_ne16_mode_t mode;
     const uint8_t *in;
@@ -139,33 +156,73 @@ typedef struct {
     uint32_t pad_top, pad_left, pad_bottom, pad_right; /* 0 or 1 each, 3x3 modes */
     uint8_t pad_value;
     /* Bytes from one output channel's weights to the next; 0 = dense
-     * (k*k*in_c, depthwise k*k). The compiler reserves the packed size per
-     * channel and stores the unpacked weights at the start of each slot. */
+     * (k*k*in_c, depthwise k*k). */
     uint32_t w_stride;
-} gapc_ne16_job_t;
-
-enum {
-    GAPC_NE16_OK = 0,
-    GAPC_NE16_BAD_MODE = -1,
-    GAPC_NE16_BAD_STRIDE = -2,
-    GAPC_NE16_BAD_PADDING = -3,
-    GAPC_NE16_BAD_SHAPE = -4,
-    GAPC_NE16_BAD_NORM = -5,
-    GAPC_NE16_BAD_SLOT = -6,
-    GAPC_NE16_SLOT_BUSY = -7
-};
+} gapc_ne16_ref_job_t;
 
 /* Checks the job against what NE16 can do; 0 or a negative code. */
+int gapc_ne16_ref_check(const gapc_ne16_ref_job_t *job);
+/* Runs the job to completion; returns gapc_ne16_ref_check's code. */
+int gapc_ne16_ref_run(const gapc_ne16_ref_job_t *job);
+
+/* An NE16 job as the hardware takes it (docs/ne16.md): operands in NE16's
+ * memory layouts, which the compiler writes at compile time.
+ * - w: bit-plane weights (gapc_ne16_pack_weights): output channel o's
+ *   slot starts at o*w_stride and holds, per group of 16 input channels,
+ *   8 bit planes x (9 taps | 1) x 2 bytes of 16 one-bit lanes of w+128.
+ *   Depthwise: the 16-channel group g sits in the slot of channel 16g.
+ *   Linear runs as a 1x1 job on a 1x1 image (1x1 layout).
+ * - norm: 12 bytes per output channel, in blocks of 32 channels
+ *   (gapc_ne16_pack_norm): a block of n channels at byte 384*b holds
+ *   scale[n] (scale_bits wide, LE) at 0, int32 bias[n] at 4n and uint8
+ *   shift[n] at 8n.
+ * Everything else as in gapc_ne16_ref_job_t. */
+typedef struct {
+    gapc_ne16_mode_t mode;
+    const uint8_t *in;
+    const uint8_t *w;
+    const uint8_t *norm;
+    void *out;
+    uint32_t in_h, in_w, in_c, out_h, out_w, out_c;
+    uint32_t stride;
+    uint32_t pad_top, pad_left, pad_bottom, pad_right;
+    uint8_t pad_value;
+    uint32_t w_stride;     /* bytes per output-channel weight slot */
+    uint8_t scale_bits;    /* 8, 16 or 32 */
+    gapc_ne16_out_t out_type;
+} gapc_ne16_job_t;
+
+/* Bytes of one output channel's packed weights (the smallest w_stride). */
+uint32_t gapc_ne16_weight_slot_bytes(gapc_ne16_mode_t mode, uint32_t in_c);
+/* Packs int8 OHWI weights ([out_c][k][k][in_c], depthwise [out_c][k][k],
+ * linear [out_c][in_c]) into `dst` (out_c * w_stride bytes, zeroed first). */
+void gapc_ne16_pack_weights(gapc_ne16_mode_t mode, const int8_t *w, uint32_t in_c, uint32_t out_c,
+                            uint32_t w_stride, uint8_t *dst);
+/* Packs per-channel normquant parameters (bias on, one output type) into
+ * `dst` (12 * out_c bytes, zeroed first); 0 or GAPC_NE16_BAD_NORM. */
+int gapc_ne16_pack_norm(const gapc_ne16_norm_t *norm, uint32_t out_c, uint8_t scale_bits, uint8_t *dst);
+
+/* Checks a hardware job; 0 or a negative code. */
 int gapc_ne16_check(const gapc_ne16_job_t *job);
-/* Runs the job to completion (host model); returns gapc_ne16_check's code. */
-int gapc_ne16_run(const gapc_ne16_job_t *job);
-/* Two-slot job interface of the hardware: enqueue runs the job on the host
- * and marks the slot busy until gapc_ne16_wait(slot); both are logged
- * ("ne16-wait s<slot>"). Slots 0 and 1. */
+/* The register driver (ne16_hal.c): enqueue splits the job into NE16
+ * tasks (one per output-channel subtile; stride 2 also per 2x2 output
+ * block, as pulp-nnx does), programs each through the task registers and
+ * commits it; wait blocks until the tasks are done. Two job slots (0, 1);
+ * wait logs "ne16-wait s<slot>" on the host. On the host, the writes land
+ * in a register file and the host register model (ne16_hal.c) executes
+ * each committed task from the register file alone. */
 int gapc_ne16_enqueue(uint32_t slot, const gapc_ne16_job_t *job);
 int gapc_ne16_wait(uint32_t slot);
 /* Signed int8 activations fed as x + 128 (in place allowed). */
 void gapc_ne16_shift_input(const int8_t *in, uint8_t *out, size_t n);
+
+#ifdef GAPC_HOST
+/* Host register model hooks for tests: called with the task register file
+ * (24 words, NE16_REG_* order) after programming and before execution. */
+void gapc_ne16_host_set_tamper(void (*hook)(uint32_t *task_regs));
+/* Tasks the host register model executed since the start. */
+uint32_t gapc_ne16_host_tasks(void);
+#endif
 
 /* ------------------------------------------------------- cluster f16 ---- */
 

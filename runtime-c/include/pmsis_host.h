@@ -131,6 +131,17 @@ void gapc_host_reset(void);
 /* Declare memory outside the static arrays (e.g. const weight tables that
  * emitted code keeps in L2) as a valid DMA region of `level` (L1 or L2). */
 void gapc_host_register_region(const char *name, gapc_level_t level, const void *base, size_t size);
+/* A 32-bit bus address for a host pointer, as an NE16 register holds it
+ * (the host register model translates it back): L1 at 0x10000000, L2 at
+ * 0x1C000000, registered region i at 0x40000000 + i * 0x04000000 (first
+ * 60 MiB of it). 0 for a pointer outside all of them. */
+uint32_t gapc_host_bus_addr(const void *p);
+/* Host pointer to bus bytes [addr, addr+len), or NULL unless they lie
+ * inside one region. */
+uint8_t *gapc_host_bus_ptr(uint32_t addr, size_t len);
+/* The window holding bus address `addr`: writes its bus bounds [*lo, *hi)
+ * and returns the host pointer of *lo, or NULL if no window holds it. */
+uint8_t *gapc_host_bus_window(uint32_t addr, uint32_t *lo, uint32_t *hi);
 /* Host pointer to L3 bytes [addr, addr+size) (must be allocated), to load
  * or inspect L3 contents; aborts on out-of-range. */
 uint8_t *gapc_host_l3(uint32_t addr, uint32_t size);

@@ -1,17 +1,16 @@
 /*
- * NE16 host model: a functional, bit-exact model of what an NE16 job
- * computes (docs/numerics.md "NE16 normquant as the hardware does it"):
- * uint8 activations times int8 weights accumulated in wrapping int32, then
- * per-channel normquant (scale, pre-scaled bias, truncating shift,
- * saturation to int8 or uint8). It does not model the register interface,
- * bit-plane weight packing or timing; on GAP9 the emitted code programs
- * the NE16 registers instead (not part of this file).
+ * NE16 functional oracle: a bit-exact model of what an NE16 job computes
+ * (docs/numerics.md "NE16 normquant as the hardware does it") from
+ * unpacked operands: uint8 activations times int8 weights accumulated in
+ * wrapping int32, then per-channel normquant (scale, pre-scaled bias,
+ * truncating shift, saturation to int8 or uint8). The register driver and
+ * the host register model (ne16_hal.c) are tested against it. Also the
+ * packers of NE16's weight and normquant layouts (docs/ne16.md), which the
+ * compiler mirrors at compile time.
  */
 #include "gapc_kernels.h"
 
-#ifdef GAPC_HOST
-#include "pmsis_host.h"
-#endif
+#include <string.h>
 
 void gapc_ne16_shift_input(const int8_t *in, uint8_t *out, size_t n)
 {
@@ -20,7 +19,7 @@ void gapc_ne16_shift_input(const int8_t *in, uint8_t *out, size_t n)
     }
 }
 
-int gapc_ne16_check(const gapc_ne16_job_t *j)
+int gapc_ne16_ref_check(const gapc_ne16_ref_job_t *j)
 {
     if (j->mode > GAPC_NE16_LINEAR) {
         return GAPC_NE16_BAD_MODE;
@@ -58,7 +57,7 @@ int gapc_ne16_check(const gapc_ne16_job_t *j)
     return GAPC_NE16_OK;
 }
 
-static void store(const gapc_ne16_job_t *j, size_t i, int32_t v)
+static void store(const gapc_ne16_ref_job_t *j, size_t i, int32_t v)
 {
     if (j->norm[0].out == GAPC_NE16_OUT_U8) {
         ((uint8_t *)j->out)[i] = (uint8_t)v;
@@ -67,9 +66,9 @@ static void store(const gapc_ne16_job_t *j, size_t i, int32_t v)
     }
 }
 
-int gapc_ne16_run(const gapc_ne16_job_t *j)
+int gapc_ne16_ref_run(const gapc_ne16_ref_job_t *j)
 {
-    int rc = gapc_ne16_check(j);
+    int rc = gapc_ne16_ref_check(j);
     if (rc != GAPC_NE16_OK) {
         return rc;
     }
@@ -112,31 +111,84 @@ int gapc_ne16_run(const gapc_ne16_job_t *j)
     return GAPC_NE16_OK;
 }
 
-static int slot_busy[2];
+/* ------------------------------------------------------- packing ---- */
 
-int gapc_ne16_enqueue(uint32_t slot, const gapc_ne16_job_t *job)
+uint32_t gapc_ne16_weight_slot_bytes(gapc_ne16_mode_t mode, uint32_t in_c)
 {
-    if (slot > 1) {
-        return GAPC_NE16_BAD_SLOT;
+    uint32_t groups = (in_c + 15u) / 16u;
+    switch (mode) {
+    case GAPC_NE16_CONV3X3: return groups * 8u * 9u * 2u;
+    case GAPC_NE16_DW3X3: return 8u * 9u * 2u;
+    default: return groups * 8u * 2u;
     }
-    if (slot_busy[slot]) {
-        return GAPC_NE16_SLOT_BUSY;
-    }
-    int rc = gapc_ne16_run(job);
-    if (rc == GAPC_NE16_OK) {
-        slot_busy[slot] = 1;
-    }
-    return rc;
 }
 
-int gapc_ne16_wait(uint32_t slot)
+/* Sets lane `lane` (0..15) of the 16-bit bit-plane word at `word`. */
+static void set_lane(uint8_t *word, uint32_t lane, uint32_t bit)
 {
-    if (slot > 1) {
-        return GAPC_NE16_BAD_SLOT;
+    word[lane / 8u] |= (uint8_t)(bit << (lane % 8u));
+}
+
+void gapc_ne16_pack_weights(gapc_ne16_mode_t mode, const int8_t *w, uint32_t in_c, uint32_t out_c,
+                            uint32_t w_stride, uint8_t *dst)
+{
+    memset(dst, 0, (size_t)out_c * w_stride);
+    if (mode == GAPC_NE16_DW3X3) {
+        /* Group g (channels 16g..16g+15) in the slot of channel 16g:
+         * [bit][tap][2 bytes of 16 channel lanes]. */
+        for (uint32_t o = 0; o < out_c; o++) {
+            uint8_t *g = dst + (size_t)(o / 16u) * 16u * w_stride;
+            for (uint32_t t = 0; t < 9u; t++) {
+                uint32_t u = (uint32_t)((int32_t)w[(size_t)o * 9u + t] + 128);
+                for (uint32_t b = 0; b < 8u; b++) {
+                    set_lane(g + (b * 9u + t) * 2u, o % 16u, (u >> b) & 1u);
+                }
+            }
+        }
+        return;
     }
-    slot_busy[slot] = 0;
-#ifdef GAPC_HOST
-    gapc_log_job("ne16-wait", "s%u", (unsigned)slot);
-#endif
+    uint32_t taps = mode == GAPC_NE16_CONV3X3 ? 9u : 1u;
+    /* Slot of channel o: [in_c group][bit][tap][2 bytes of 16 input lanes]. */
+    for (uint32_t o = 0; o < out_c; o++) {
+        for (uint32_t t = 0; t < taps; t++) {
+            for (uint32_t i = 0; i < in_c; i++) {
+                uint32_t u = (uint32_t)((int32_t)w[((size_t)o * taps + t) * in_c + i] + 128);
+                uint8_t *grp = dst + (size_t)o * w_stride + (size_t)(i / 16u) * 8u * taps * 2u;
+                for (uint32_t b = 0; b < 8u; b++) {
+                    set_lane(grp + (b * taps + t) * 2u, i % 16u, (u >> b) & 1u);
+                }
+            }
+        }
+    }
+}
+
+static void put_le(uint8_t *p, uint32_t v, uint32_t bytes)
+{
+    for (uint32_t i = 0; i < bytes; i++) {
+        p[i] = (uint8_t)(v >> (8u * i));
+    }
+}
+
+int gapc_ne16_pack_norm(const gapc_ne16_norm_t *norm, uint32_t out_c, uint8_t scale_bits, uint8_t *dst)
+{
+    if (scale_bits != 8 && scale_bits != 16 && scale_bits != 32) {
+        return GAPC_NE16_BAD_NORM;
+    }
+    memset(dst, 0, (size_t)out_c * 12u);
+    uint32_t sb = scale_bits / 8u;
+    for (uint32_t c = 0; c < out_c; c++) {
+        const gapc_ne16_norm_t *n = &norm[c];
+        uint32_t max = sb == 1 ? 0xFFu : sb == 2 ? 0xFFFFu : 0xFFFFFFFFu;
+        if (!n->has_bias || n->scale > max || n->shift > GAPC_MAX_SHIFT || n->out != norm[0].out) {
+            return GAPC_NE16_BAD_NORM;
+        }
+        uint32_t b0 = c / 32u * 32u;
+        uint32_t nb = out_c - b0 < 32u ? out_c - b0 : 32u;
+        uint8_t *blk = dst + (size_t)b0 * 12u;
+        uint32_t k = c - b0;
+        put_le(blk + k * sb, n->scale, sb);
+        put_le(blk + 4u * nb + 4u * k, (uint32_t)n->bias, 4u);
+        blk[8u * nb + k] = n->shift;
+    }
     return GAPC_NE16_OK;
 }

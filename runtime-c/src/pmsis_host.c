@@ -105,6 +105,78 @@ void gapc_host_register_region(const char *name, gapc_level_t level, const void 
     extra_regions[n_extra_regions++] = r;
 }
 
+#define BUS_L1 0x10000000u
+#define BUS_L2 0x1C000000u
+#define BUS_EXTRA 0x40000000u
+#define BUS_WINDOW 0x04000000u
+#define BUS_EXTRA_MAX 0x03C00000u
+
+/* Bus base and size of window i (0 = L1, 1 = L2, 2.. = registered). */
+static int bus_window(int i, uint32_t *bus, uintptr_t *base, size_t *size)
+{
+    if (i == 0) {
+        *bus = BUS_L1;
+        *base = (uintptr_t)host_l1;
+        *size = sizeof host_l1;
+        return 1;
+    }
+    if (i == 1) {
+        *bus = BUS_L2;
+        *base = (uintptr_t)host_l2;
+        *size = sizeof host_l2;
+        return 1;
+    }
+    if (i - 2 >= n_extra_regions) {
+        return 0;
+    }
+    const region_t *r = &extra_regions[i - 2];
+    *bus = BUS_EXTRA + (uint32_t)(i - 2) * BUS_WINDOW;
+    *base = r->base;
+    *size = r->size < BUS_EXTRA_MAX ? r->size : BUS_EXTRA_MAX;
+    return 1;
+}
+
+uint32_t gapc_host_bus_addr(const void *p)
+{
+    uint32_t bus;
+    uintptr_t base;
+    size_t size;
+    for (int i = 0; bus_window(i, &bus, &base, &size); i++) {
+        if (in_range((uintptr_t)p, 1, base, size)) {
+            return bus + (uint32_t)((uintptr_t)p - base);
+        }
+    }
+    return 0;
+}
+
+uint8_t *gapc_host_bus_ptr(uint32_t addr, size_t len)
+{
+    uint32_t bus;
+    uintptr_t base;
+    size_t size;
+    for (int i = 0; bus_window(i, &bus, &base, &size); i++) {
+        if (addr >= bus && in_range(addr - bus, len, 0, size)) {
+            return (uint8_t *)(base + (addr - bus));
+        }
+    }
+    return NULL;
+}
+
+uint8_t *gapc_host_bus_window(uint32_t addr, uint32_t *lo, uint32_t *hi)
+{
+    uint32_t bus;
+    uintptr_t base;
+    size_t size;
+    for (int i = 0; bus_window(i, &bus, &base, &size); i++) {
+        if (addr >= bus && addr - bus < size) {
+            *lo = bus;
+            *hi = bus + (uint32_t)size;
+            return (uint8_t *)base;
+        }
+    }
+    return NULL;
+}
+
 void gapc_host_describe(uintptr_t p, char *buf, size_t len)
 {
     const char *name;

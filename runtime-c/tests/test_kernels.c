@@ -163,7 +163,7 @@ static int32_t lcg_range(int32_t lo, int32_t hi)
 /* NE16 job on x + 128 with the folded, signed-input-corrected bias equals
  * the cluster int8 conv on x, for 3x3 (stride 1 and 2), depthwise 3x3, 1x1
  * and linear, int8 and uint8 (ReLU) outputs. */
-TEST(ne16_host_equals_cluster_conv)
+TEST(ne16_oracle_equals_cluster_conv)
 {
     static int8_t x[H * W * CI], w[CO * 9 * CI], wdw[CI * 9];
     static uint8_t xu[H * W * CI];
@@ -213,13 +213,11 @@ TEST(ne16_host_equals_cluster_conv)
         gapc_conv_i8_args_t c = {x, wt, bias, rq, yc, in_h, in_w, lin ? CI : CI, out_h, out_w, oc, k, k, s, s, 1, 1,
                                  pad, pad, dw ? CI : 1, 0, GAPC_S8, cases[t].unsigned_out ? GAPC_U8 : GAPC_S8};
         pi_cl_team_fork(8, gapc_conv_i8, &c);
-        gapc_ne16_job_t j = {cases[t].mode, xu, wt, norm, yn, in_h, in_w, CI, out_h, out_w, oc, s, pad, pad, 0, 0, 128, 0};
+        gapc_ne16_ref_job_t j = {cases[t].mode, xu, wt, norm, yn, in_h, in_w, CI, out_h, out_w, oc, s, pad, pad, 0, 0, 128, 0};
         /* Bottom/right padding NE16 needs to give exactly out_h x out_w. */
         j.pad_bottom = (out_h - 1) * s + k - in_h - pad;
         j.pad_right = (out_w - 1) * s + k - in_w - pad;
-        CHECK_EQ_INT(gapc_ne16_enqueue((uint32_t)t % 2, &j), GAPC_NE16_OK);
-        CHECK_EQ_INT(gapc_ne16_enqueue((uint32_t)t % 2, &j), GAPC_NE16_SLOT_BUSY);
-        CHECK_EQ_INT(gapc_ne16_wait((uint32_t)t % 2), GAPC_NE16_OK);
+        CHECK_EQ_INT(gapc_ne16_ref_run(&j), GAPC_NE16_OK);
         size_t n = (size_t)out_h * out_w * oc;
         CHECK(memcmp(yc, yn, n) == 0);
         if (memcmp(yc, yn, n) != 0) printf("  NE16 case %zu differs from the cluster conv\n", t);
@@ -232,24 +230,23 @@ TEST(ne16_refuses_what_it_cannot_do)
     static int8_t w[16 * 16 * 9], y[4 * 4 * 16];
     gapc_ne16_norm_t norm[16];
     for (int i = 0; i < 16; i++) norm[i] = (gapc_ne16_norm_t){1, 8, 0, 0, 0, GAPC_NE16_OUT_S8};
-    gapc_ne16_job_t j = {GAPC_NE16_CONV3X3, xu, w, norm, y, 4, 4, 16, 4, 4, 16, 1, 1, 1, 1, 1, 0, 0};
-    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_OK);
+    gapc_ne16_ref_job_t j = {GAPC_NE16_CONV3X3, xu, w, norm, y, 4, 4, 16, 4, 4, 16, 1, 1, 1, 1, 1, 0, 0};
+    CHECK_EQ_INT(gapc_ne16_ref_check(&j), GAPC_NE16_OK);
     j.stride = 3;
-    CHECK_EQ_INT(gapc_ne16_run(&j), GAPC_NE16_BAD_STRIDE);
+    CHECK_EQ_INT(gapc_ne16_ref_run(&j), GAPC_NE16_BAD_STRIDE);
     j.stride = 1;
     j.pad_top = 2;
-    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_PADDING);
+    CHECK_EQ_INT(gapc_ne16_ref_check(&j), GAPC_NE16_BAD_PADDING);
     j.pad_top = 1;
     j.out_h = 5;
-    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_SHAPE);
+    CHECK_EQ_INT(gapc_ne16_ref_check(&j), GAPC_NE16_BAD_SHAPE);
     j.out_h = 4;
     norm[3].scale = 256; /* does not fit 8 bits */
-    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_NORM);
+    CHECK_EQ_INT(gapc_ne16_ref_check(&j), GAPC_NE16_BAD_NORM);
     norm[3].scale = 1;
     j.mode = GAPC_NE16_CONV1X1;
     j.stride = 2;
-    CHECK_EQ_INT(gapc_ne16_check(&j), GAPC_NE16_BAD_STRIDE);
-    CHECK_EQ_INT(gapc_ne16_enqueue(2, &j), GAPC_NE16_BAD_SLOT);
+    CHECK_EQ_INT(gapc_ne16_ref_check(&j), GAPC_NE16_BAD_STRIDE);
 }
 
 /* A random grouped conv with stride, dilation and asymmetric padding gives
@@ -477,7 +474,7 @@ int main(void)
     RUN(pools_hand_computed);
     RUN(residual_add_with_two_scales);
     RUN(concat_requant_into_channel_slice);
-    RUN(ne16_host_equals_cluster_conv);
+    RUN(ne16_oracle_equals_cluster_conv);
     RUN(ne16_refuses_what_it_cannot_do);
     RUN(conv_results_independent_of_core_count);
     RUN(layernorm_and_softmax_kernels_match_numerics);
