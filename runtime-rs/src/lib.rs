@@ -54,8 +54,9 @@ pub mod prelude {
     };
     pub use crate::memory::{split_io, Dma, Memory};
     pub use crate::ne16::{
-        ne16_check, ne16_run, ne16_shift_input, ne16_shift_input_in_place, Ne16Job, Ne16Mode,
-        Ne16Params, Ne16Slots,
+        ne16_check, ne16_pack_norm, ne16_pack_weights, ne16_run, ne16_shift_input,
+        ne16_shift_input_in_place, ne16_weight_slot_bytes, Ne16Job, Ne16Mode, Ne16Params,
+        Ne16Slots, Ne16Weights,
     };
     pub use crate::numerics::{AddParams, Bf16, Ne16Norm, Ne16Out, Requant, ScaleBits, F16};
     pub use crate::split::{team, Split};

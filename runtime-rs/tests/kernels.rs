@@ -657,7 +657,7 @@ fn ne16_model_equals_cluster_conv() {
         let job = Ne16Job {
             mode,
             input: &xu,
-            weights: wt,
+            weights: Ne16Weights::Unpacked(wt),
             norm: Ne16Params::Table(&norm),
             in_h,
             in_w,
@@ -691,7 +691,7 @@ fn ne16_model_equals_cluster_conv() {
             wp[o * ws..][..filter].copy_from_slice(&wt[o * filter..][..filter]);
         }
         let padded = Ne16Job {
-            weights: &wp[..wp.len() - 5],
+            weights: Ne16Weights::Unpacked(&wp[..wp.len() - 5]),
             w_stride: ws as u32,
             ..job
         };
@@ -706,6 +706,31 @@ fn ne16_model_equals_cluster_conv() {
             ne16_check(&too_small),
             Err(Error::Ne16(Ne16Error::BadShape))
         );
+
+        // NE16's bit-plane layout (slots 3 bytes wider than needed) gives
+        // the same output; one flipped weight bit does not.
+        let slot = ne16_weight_slot_bytes(mode, CI) + 3;
+        let mut packed = vec![0u8; oc as usize * slot];
+        let dense: Vec<u8> = (0..oc as usize)
+            .flat_map(|o| wt[o * filter..][..filter].iter().copied())
+            .collect();
+        ne16_pack_weights(mode, &dense, CI, oc, slot as u32, &mut packed).unwrap();
+        let pj = Ne16Job {
+            weights: Ne16Weights::Packed(&packed),
+            w_stride: slot as u32,
+            ..job
+        };
+        let mut yk = vec![0u8; n_out];
+        ne16_run(&pj, &mut yk).unwrap();
+        assert_eq!(yk, yc, "NE16 case {t} from packed weights");
+        let mut bad = packed.clone();
+        bad[6] ^= 0x10; // plane 3 (3x3: tap 3 of plane 0), one lane of channel 0's slot
+        let pj = Ne16Job {
+            weights: Ne16Weights::Packed(&bad),
+            ..pj
+        };
+        ne16_run(&pj, &mut yk).unwrap();
+        assert_ne!(yk, yc, "NE16 case {t}: a corrupted packed bit must show");
     }
 }
 
@@ -723,16 +748,16 @@ fn ne16_packed_params_equal_the_table() {
             out: Ne16Out::U8,
         })
         .collect();
-    let mut packed = Vec::new();
-    for n in &norm {
-        packed.extend_from_slice(&n.bias.unwrap().to_le_bytes());
-        packed.extend_from_slice(&n.scale.to_le_bytes());
-        packed.extend_from_slice(&u32::from(n.shift).to_le_bytes());
-    }
+    let mut packed = vec![0u8; 8 * NE16_NORM_SLOT];
+    ne16_pack_norm(&norm, ScaleBits::B32, &mut packed).unwrap();
+    // Block of 8 channels: scale[8] u32 at 0, bias[8] at 32, shift[8] at 64.
+    assert_eq!(packed[..4], norm[0].scale.to_le_bytes());
+    assert_eq!(packed[32 + 4..32 + 8], norm[1].bias.unwrap().to_le_bytes());
+    assert_eq!(packed[64 + 7], norm[7].shift);
     let job = Ne16Job {
         mode: Ne16Mode::Conv1x1,
         input: &x,
-        weights: &w,
+        weights: Ne16Weights::Unpacked(&w),
         norm: Ne16Params::Table(&norm),
         in_h: 4,
         in_w: 4,
@@ -754,6 +779,7 @@ fn ne16_packed_params_equal_the_table() {
         norm: Ne16Params::Packed {
             bytes: &packed,
             out: Ne16Out::U8,
+            scale_bits: ScaleBits::B32,
         },
         ..job
     };
@@ -786,7 +812,7 @@ fn ne16_refuses_what_it_cannot_do() {
     let j = Ne16Job {
         mode: Ne16Mode::Conv3x3,
         input: &xu,
-        weights: &w,
+        weights: Ne16Weights::Unpacked(&w),
         norm: Ne16Params::Table(&norm),
         in_h: 4,
         in_w: 4,

@@ -8,7 +8,7 @@ use gapc_rt::datamove::{copy_nd, CopyNd};
 use gapc_rt::kernels_f16::*;
 use gapc_rt::kernels_i8::*;
 use gapc_rt::memory::{split_io, Dma, Memory};
-use gapc_rt::ne16::{ne16_run, Ne16Job, Ne16Mode, Ne16Params};
+use gapc_rt::ne16::{ne16_run, Ne16Job, Ne16Mode, Ne16Params, Ne16Weights};
 use gapc_rt::numerics::{Ne16Norm, Ne16Out, Requant, ScaleBits};
 use gapc_rt::{Level, Split};
 
@@ -217,13 +217,18 @@ fn ne16_never_panics() {
         let mut j = Ne16Job {
             mode: modes[r.below(4) as usize],
             input: &x,
-            weights: &w,
+            weights: if r.below(2) == 0 {
+                Ne16Weights::Unpacked(&w)
+            } else {
+                Ne16Weights::Packed(&w)
+            },
             norm: if r.below(2) == 0 {
                 Ne16Params::Table(&norm)
             } else {
                 Ne16Params::Packed {
                     bytes: &packed,
                     out: Ne16Out::U8,
+                    scale_bits: ScaleBits::B16,
                 }
             },
             in_h: r.dim(),

@@ -3,7 +3,7 @@
 //! the graph node's attributes), or a named stub when the runtime has no
 //! function for it yet. The C spelling lives in `templates/c/network.c.tera`.
 
-use crate::numbers::{output_clip, ConvertNumbers, Numbers};
+use crate::numbers::{output_clip, ConvertNumbers, Numbers, NE16_SCALE_BITS};
 use gapc_ir::{DType, Graph, Op};
 use gapc_program::{Access, Kernel, KernelKind, OperandRole, Program};
 use gapc_quant::NodeQuant;
@@ -484,8 +484,10 @@ fn map(
             c.fields = vec![
                 sym("mode", mode),
                 ptr("in", "const uint8_t", x.level, x.offset),
-                ptr("w", "const int8_t", w.level, w.offset),
-                helper("norm", "gapc_cg_ne16_norm", par.level, par.offset, oc, out),
+                ptr("w", "const uint8_t", w.level, w.offset),
+                ptr("norm", "const uint8_t", par.level, par.offset),
+                int("scale_bits", u64::from(NE16_SCALE_BITS.bits())),
+                sym("out_type", out),
                 ptr("out", "void", y.level, y.offset),
                 int("in_h", ih),
                 int("in_w", iw),
@@ -523,8 +525,10 @@ fn map(
                 int("w_stride", w_stride),
                 sym("mode", "GAPC_NE16_LINEAR"),
                 ptr("in", "const uint8_t", x.level, x.offset),
-                ptr("w", "const int8_t", w.level, w.offset),
-                helper("norm", "gapc_cg_ne16_norm", par.level, par.offset, n, out),
+                ptr("w", "const uint8_t", w.level, w.offset),
+                ptr("norm", "const uint8_t", par.level, par.offset),
+                int("scale_bits", u64::from(NE16_SCALE_BITS.bits())),
+                sym("out_type", out),
                 ptr("out", "void", y.level, y.offset),
                 int("in_h", 1),
                 int("in_w", 1),

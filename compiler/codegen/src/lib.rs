@@ -12,6 +12,7 @@ pub mod host;
 pub mod joblog;
 mod kernels;
 mod names;
+mod ne16_layout;
 mod numbers;
 mod render;
 mod runtime;

@@ -7,7 +7,8 @@
 //! same thing in both, and the planner's conversions correspond to the
 //! quantizer's one for one (same value, same target storage). This module is
 //! that correspondence, and the bytes of every planner-packed buffer
-//! (weights per output channel, 12-byte parameter slots) built from it.
+//! (weights per output channel, 12-byte parameter slots; NE16's in its own
+//! layouts, [`crate::ne16_layout`]) built from it.
 
 use gapc_ir::{DType, Data, EntityRef, Graph, NodeId, Op, ValueId};
 use gapc_numerics::int8::{
@@ -15,6 +16,11 @@ use gapc_numerics::int8::{
 };
 use gapc_program::{KernelKind, OperandRole};
 use gapc_quant::{NodeQuant, QuantizedGraph, Storage};
+
+use crate::ne16_layout;
+
+/// Scale width of NE16's normquant (CONFIG0 NORM_BITS): the quantizer's.
+pub const NE16_SCALE_BITS: gapc_numerics::int8::ScaleBits = gapc_quant::ptq::SCALE_BITS;
 
 /// Bytes of one per-channel parameter slot (`params` operand of the planner):
 /// three little-endian 32-bit words.
@@ -231,9 +237,18 @@ impl<'a> Numbers<'a> {
         let per_in = w.len() / cout;
         let mut out = vec![0u8; bytes as usize];
         match role {
+            OperandRole::Weights if kernel.is_ne16() => {
+                let per = bytes as usize / cout;
+                let in_c = match kernel {
+                    KernelKind::Ne16Conv3x3 => per_in / 9,
+                    KernelKind::Ne16Depthwise3x3 => cout,
+                    _ => per_in,
+                };
+                ne16_layout::pack_weights(kernel, w, in_c, cout, per, &mut out)?;
+            }
             OperandRole::Weights => {
                 let per = bytes as usize / cout;
-                if per < per_in || (!kernel.is_ne16() && per != per_in) {
+                if per != per_in {
                     return Err(format!(
                         "{per} bytes per output channel reserved for {per_in} int8 weights \
                          (sub-byte weight packing is not emitted yet: use --weight-bits 8)"
@@ -249,20 +264,25 @@ impl<'a> Numbers<'a> {
                 if (bytes as usize) < cout * PARAM_SLOT {
                     return Err(format!("{bytes} parameter bytes for {cout} channels"));
                 }
-                for c in 0..cout {
-                    let words: [u32; 3] = if kernel.is_ne16() {
+                if kernel.is_ne16() {
+                    let mut norms = Vec::with_capacity(cout);
+                    for c in 0..cout {
                         let sum: i32 = w[c * per_in..(c + 1) * per_in]
                             .iter()
                             .map(|&x| i32::from(x))
                             .sum();
-                        ne16_words(bias[c], sum, &requant[c])?
-                    } else {
-                        [
-                            bias[c] as u32,
-                            requant[c].mult.scale,
-                            u32::from(requant[c].mult.shift),
-                        ]
-                    };
+                        let [b, scale, shift] = ne16_words(bias[c], sum, &requant[c])?;
+                        norms.push((b as i32, scale, shift as u8));
+                    }
+                    ne16_layout::pack_norm(&norms, NE16_SCALE_BITS.bits(), &mut out)?;
+                    return Ok(out);
+                }
+                for c in 0..cout {
+                    let words: [u32; 3] = [
+                        bias[c] as u32,
+                        requant[c].mult.scale,
+                        u32::from(requant[c].mult.shift),
+                    ];
                     for (k, word) in words.iter().enumerate() {
                         let at = c * PARAM_SLOT + 4 * k;
                         out[at..at + 4].copy_from_slice(&word.to_le_bytes());
@@ -341,7 +361,7 @@ impl Numbers<'_> {
 fn ne16_words(bias: i32, weight_sum: i32, rq: &Requant) -> Result<[u32; 3], String> {
     let bias_u = ne16_signed_input_bias(bias, weight_sum);
     // Fold with zero bias (always fits), then add bias_u·scale mod 2^32.
-    let norm = ne16_fold(0, rq, gapc_quant::ptq::SCALE_BITS).map_err(|e| {
+    let norm = ne16_fold(0, rq, NE16_SCALE_BITS).map_err(|e| {
         format!(
             "its requantization does not fold into NE16's normquant ({e}); run it on the cluster"
         )

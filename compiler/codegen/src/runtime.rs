@@ -33,6 +33,10 @@ pub const FILES: &[(&str, &str)] = &[
         include_str!("../../../runtime-c/src/ne16_host.c"),
     ),
     (
+        "runtime/src/ne16_hal.c",
+        include_str!("../../../runtime-c/src/ne16_hal.c"),
+    ),
+    (
         "runtime/src/pmsis_host.c",
         include_str!("../../../runtime-c/src/pmsis_host.c"),
     ),

@@ -142,8 +142,10 @@ struct Span {
 /// One field of a gapc-rt argument struct, formatted by the template by `kind`:
 /// `lit` (value as it is), `slice` (input `slot`), `input`/`inplace`
 /// (`Input::Bytes`/`Input::InPlace`), `some`/`none` (optional slice), `f32`
-/// (bits), `u32s` (array), `params`/`ne16params` (packed parameter operand
-/// in `slot`, `values`: zero point, qmin, qmax resp. the output type),
+/// (bits), `u32s` (array), `ne16w` (NE16 bit-plane weights in `slot`),
+/// `params`/`ne16params` (packed parameter operand
+/// in `slot`, `values`: zero point, qmin, qmax resp. the output type and
+/// scale bits),
 /// `struct` (`value` names the type, `sub` its fields), `table` / `table0`
 /// (the call's requantizer table, whole or its first row).
 #[derive(Serialize)]
@@ -615,18 +617,25 @@ fn translate(
                 "GAPC_NE16_LINEAR" => "Ne16Mode::Linear",
                 m => return Err(format!("NE16 mode {m}")),
             };
-            let norm = val("norm")?;
-            let outt = match norm.split_once('|').map(|x| x.1) {
-                Some("GAPC_NE16_OUT_S8") => "S8",
-                Some("GAPC_NE16_OUT_U8") => "U8",
-                _ => return Err(format!("NE16 norm helper '{norm}'")),
+            let outt = match val("out_type")?.as_str() {
+                "GAPC_NE16_OUT_S8" => "S8",
+                "GAPC_NE16_OUT_U8" => "U8",
+                o => return Err(format!("NE16 output type '{o}'")),
+            };
+            let bits = match val("scale_bits")?.as_str() {
+                b @ ("8" | "16" | "32") => b.to_string(),
+                b => return Err(format!("NE16 scale bits '{b}'")),
             };
             fields.push(field("mode", "lit", mode));
             fields.push(slice("input", must(slot("in", false)?, "in")?));
-            fields.push(slice("weights", must(slot("w", false)?, "w")?));
+            fields.push(FieldRs {
+                slot: must(slot("w", false)?, "w")?,
+                ..field("weights", "ne16w", "")
+            });
             fields.push(FieldRs {
                 slot: must(slot("norm", false)?, "norm")?,
-                ..field("norm", "ne16params", outt)
+                values: vec![outt.to_string(), bits],
+                ..field("norm", "ne16params", "")
             });
             ints(
                 &["in_h", "in_w", "in_c", "out_h", "out_w", "out_c", "stride"],
