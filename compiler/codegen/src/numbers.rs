@@ -244,7 +244,9 @@ impl<'a> Numbers<'a> {
                     KernelKind::Ne16Depthwise3x3 => cout,
                     _ => per_in,
                 };
-                ne16_layout::pack_weights(kernel, w, in_c, cout, per, &mut out)?;
+                ne16_layout::pack_weights(kernel, w, in_c, cout, per, &mut out).map_err(|e| {
+                    format!("{e} (NE16 runs 8-bit weights only here: use --weight-bits 8)")
+                })?;
             }
             OperandRole::Weights => {
                 let per = bytes as usize / cout;
