@@ -201,13 +201,16 @@ impl<'a> Numbers<'a> {
     }
 
     /// The bytes of the planner-packed buffer of `(node, role)` of
-    /// `bytes` bytes, for a layer running `kernel`.
+    /// `bytes` bytes, for a layer running `kernel` whose jobs compute the
+    /// output channels `[start, start + len)` of `chan_tiles` (NE16's
+    /// layouts are packed per such range; empty = one range).
     pub fn packed_bytes(
         &self,
         n: NodeId,
         role: OperandRole,
         kernel: KernelKind,
         bytes: u64,
+        chan_tiles: &[(u64, u64)],
     ) -> Result<Vec<u8>, String> {
         let q = self.node(n)?;
         if matches!(q, NodeQuant::Float) {
@@ -236,6 +239,11 @@ impl<'a> Numbers<'a> {
         }
         let per_in = w.len() / cout;
         let mut out = vec![0u8; bytes as usize];
+        let ranges = if kernel.is_ne16() {
+            channel_ranges(chan_tiles, cout)?
+        } else {
+            Vec::new()
+        };
         match role {
             OperandRole::Weights if kernel.is_ne16() => {
                 let per = bytes as usize / cout;
@@ -244,9 +252,19 @@ impl<'a> Numbers<'a> {
                     KernelKind::Ne16Depthwise3x3 => cout,
                     _ => per_in,
                 };
-                ne16_layout::pack_weights(kernel, w, in_c, cout, per, &mut out).map_err(|e| {
-                    format!("{e} (NE16 runs 8-bit weights only here: use --weight-bits 8)")
-                })?;
+                for &(c0, len) in &ranges {
+                    ne16_layout::pack_weights(
+                        kernel,
+                        &w[c0 * per_in..(c0 + len) * per_in],
+                        in_c,
+                        len,
+                        per,
+                        &mut out[c0 * per..(c0 + len) * per],
+                    )
+                    .map_err(|e| {
+                        format!("{e} (NE16 runs 8-bit weights only here: use --weight-bits 8)")
+                    })?;
+                }
             }
             OperandRole::Weights => {
                 let per = bytes as usize / cout;
@@ -276,7 +294,13 @@ impl<'a> Numbers<'a> {
                         let [b, scale, shift] = ne16_words(bias[c], sum, &requant[c])?;
                         norms.push((b as i32, scale, shift as u8));
                     }
-                    ne16_layout::pack_norm(&norms, NE16_SCALE_BITS.bits(), &mut out)?;
+                    for &(c0, len) in &ranges {
+                        ne16_layout::pack_norm(
+                            &norms[c0..c0 + len],
+                            NE16_SCALE_BITS.bits(),
+                            &mut out[c0 * PARAM_SLOT..(c0 + len) * PARAM_SLOT],
+                        )?;
+                    }
                     return Ok(out);
                 }
                 for c in 0..cout {
@@ -353,6 +377,37 @@ impl Numbers<'_> {
         }
         Ok(out)
     }
+}
+
+/// The NE16 jobs' output-channel ranges as a partition of `0..cout`
+/// (`(start, len)`, sorted); one range when there are none. Ranges that
+/// overlap differently cannot share one packed layout.
+fn channel_ranges(tiles: &[(u64, u64)], cout: usize) -> Result<Vec<(usize, usize)>, String> {
+    let mut r: Vec<(usize, usize)> = tiles
+        .iter()
+        .map(|&(s, l)| (s as usize, l as usize))
+        .filter(|&(_, l)| l > 0)
+        .collect();
+    r.sort_unstable();
+    r.dedup();
+    if r.is_empty() {
+        return Ok(vec![(0, cout)]);
+    }
+    let mut next = 0;
+    for &(s, l) in &r {
+        if s != next || s + l > cout {
+            return Err(format!(
+                "its NE16 jobs' output-channel ranges {r:?} do not partition its {cout} channels                  (NE16's weight and normquant layouts are packed per range)"
+            ));
+        }
+        next = s + l;
+    }
+    if next != cout {
+        return Err(format!(
+            "its NE16 jobs' output-channel ranges {r:?} cover {next} of {cout} channels"
+        ));
+    }
+    Ok(r)
 }
 
 /// NE16 reads uint8 activations: the emitted code feeds int8 tiles as

@@ -44,6 +44,17 @@ pub fn build_blob(
         .values()
         .filter_map(|l| Some((*l.nodes.first()?, l.kernel?)))
         .collect();
+    // Output-channel ranges the node's kernel jobs compute: NE16's layouts
+    // group channels per job, so they are packed per range.
+    let mut chan_tiles: BTreeMap<NodeId, Vec<(u64, u64)>> = BTreeMap::new();
+    for j in p.jobs.values() {
+        if let gapc_program::Job::Kernel(k) = j {
+            let t = chan_tiles.entry(k.node).or_default();
+            if !t.contains(&k.geometry.out_channels) {
+                t.push(k.geometry.out_channels);
+            }
+        }
+    }
     for (id, b) in p.buffers.iter() {
         if b.kind != BufferKind::Weights {
             continue;
@@ -51,7 +62,13 @@ pub fn build_blob(
         let bytes = match (b.packed_for, numbers) {
             (Some((n, role)), Some(num)) => match kernel_of.get(&n) {
                 Some(&k) => num
-                    .packed_bytes(n, role, k, b.bytes)
+                    .packed_bytes(
+                        n,
+                        role,
+                        k,
+                        b.bytes,
+                        chan_tiles.get(&n).map(|v| v.as_slice()).unwrap_or(&[]),
+                    )
                     .map_err(|e| format!("node '{}': {e}", g.node(n).name)),
                 None => Err(format!("node {n} has no layer")),
             },
