@@ -66,6 +66,38 @@ fn thirdparty_cnns_verify_bit_exact() {
     }
 }
 
+/// NE16 modes no verified model places, forced onto NE16: depthwise 3x3
+/// in 2-channel jobs (NE16's channel groups start at each job's first
+/// channel), 1x1 and 3x3 without bias, through the register path.
+#[test]
+fn forced_ne16_modes_verify_bit_exact() {
+    for (case, mode) in [
+        ("conv_depthwise", "GAPC_NE16_DW3X3"),
+        ("conv_1x1", "GAPC_NE16_CONV1X1"),
+        ("conv_3x3_nobias", "GAPC_NE16_CONV3X3"),
+    ] {
+        let out = tempfile::tempdir().unwrap();
+        let model = repo().join(format!("models/ops/cases/{case}/model.onnx"));
+        let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+            .arg("compile")
+            .arg(&model)
+            .arg("-o")
+            .arg(out.path())
+            .args(["--verify", "--calib", "random:2", "--engine", "*=ne16"])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&r.stdout);
+        assert!(
+            r.status.success(),
+            "{case}: {stdout}\n{}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        assert!(verified_line(&stdout).contains("rust crate"), "{case}");
+        let c = std::fs::read_to_string(out.path().join("c/network.c")).unwrap();
+        assert!(c.contains(mode), "{case}: no {mode} job");
+    }
+}
+
 #[test]
 fn c_arrays_weights_verify_too() {
     let s = compile_verify(
