@@ -15,6 +15,7 @@ pub mod joblog;
 mod kernels;
 mod kernels_custom;
 mod names;
+mod ne16_layout;
 mod numbers;
 mod render;
 mod runtime;
