@@ -56,6 +56,39 @@ const CASES: &[&str] = &[
     "dim_param_named_batch",
 ];
 
+/// `gapc compile CASE --emit c --calib random:2 --verify`; the reason when it
+/// does not verify.
+fn verify_case(entries: &[serde_json::Value], case: &str) -> Result<(), String> {
+    let e = entries
+        .iter()
+        .find(|e| e["case"] == case)
+        .ok_or_else(|| format!("no case '{case}' in models/ops/manifest.json"))?;
+    let model = repo()
+        .join("models/ops")
+        .join(e["model"].as_str().ok_or("no model path")?);
+    let out = tempfile::tempdir().map_err(|e| e.to_string())?;
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_gapc"));
+    cmd.arg("compile")
+        .arg(&model)
+        .arg("-o")
+        .arg(out.path())
+        .args(["--emit", "c", "--calib", "random:2", "--verify"]);
+    for (k, v) in e["dims"].as_object().ok_or("no dims")? {
+        cmd.arg("--dim").arg(format!("{k}={v}"));
+    }
+    let r = cmd.output().map_err(|e| e.to_string())?;
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    if r.status.success() && stdout.lines().any(|l| l.starts_with("verified: ")) {
+        Ok(())
+    } else {
+        Err(format!(
+            "{}{}",
+            stdout.lines().last().unwrap_or(""),
+            String::from_utf8_lossy(&r.stderr)
+        ))
+    }
+}
+
 #[test]
 fn one_op_models_verify_bit_exact() {
     let manifest: serde_json::Value = serde_json::from_slice(
@@ -63,35 +96,23 @@ fn one_op_models_verify_bit_exact() {
     )
     .expect("manifest is JSON");
     let entries = manifest.as_array().expect("manifest is a list");
-    let mut failed = Vec::new();
-    for &case in CASES {
-        let e = entries
-            .iter()
-            .find(|e| e["case"] == case)
-            .unwrap_or_else(|| panic!("no case '{case}' in models/ops/manifest.json"));
-        let model = repo()
-            .join("models/ops")
-            .join(e["model"].as_str().expect("model path"));
-        let out = tempfile::tempdir().unwrap();
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_gapc"));
-        cmd.arg("compile")
-            .arg(&model)
-            .arg("-o")
-            .arg(out.path())
-            .args(["--emit", "c", "--calib", "random:2", "--verify"]);
-        for (k, v) in e["dims"].as_object().expect("dims") {
-            cmd.arg("--dim").arg(format!("{k}={v}"));
+    // Each case is a gcc-bound subprocess: run them on every core.
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let failed = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&case) = CASES.get(i) else { break };
+                if let Err(why) = verify_case(entries, case) {
+                    failed.lock().unwrap().push(format!("{case}: {why}"));
+                }
+            });
         }
-        let r = cmd.output().unwrap();
-        let stdout = String::from_utf8_lossy(&r.stdout);
-        if !r.status.success() || !stdout.lines().any(|l| l.starts_with("verified: ")) {
-            failed.push(format!(
-                "{case}: {}{}",
-                stdout.lines().last().unwrap_or(""),
-                String::from_utf8_lossy(&r.stderr)
-            ));
-        }
-    }
+    });
+    let mut failed = failed.into_inner().unwrap();
+    failed.sort();
     assert!(
         failed.is_empty(),
         "{} of {} one-op models do not verify:\n{}",

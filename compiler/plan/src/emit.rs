@@ -446,11 +446,12 @@ impl<'a> Emitter<'a> {
         self.t.dma_cycles(from, to, bytes, rows).unwrap_or(0)
     }
 
-    /// Modelled cycles of a tile choice.
+    /// Modelled cycles of a tile choice. Saturating: a kernel cost model says
+    /// `u64::MAX` for a tile it cannot run, and that must rank last, not wrap.
     fn tile_cost(&self, m: &LayerModel, tile: Tile, res: &[Residence]) -> u64 {
         use gapc_target::Level;
         let (nr, nw, nc) = counts(m, tile);
-        let n = nr * nw * nc;
+        let n = nr.saturating_mul(nw).saturating_mul(nc);
         let mut stream = 0u64;
         let mut per_ct = 0u64;
         let mut once = 0u64;
@@ -459,22 +460,27 @@ impl<'a> Emitter<'a> {
             let rows = region_2d(&o.dims, &region(o, 0, 0, 0, tile).0)
                 .map(|x| x.1)
                 .unwrap_or(1);
-            let mut c = 0;
+            let mut c = 0u64;
             if r.in_l1 {
-                c += self.dma(Level::L2, Level::L1, b, rows);
+                c = c.saturating_add(self.dma(Level::L2, Level::L1, b, rows));
             }
             if r.home == Level::L3 {
-                c += self.dma(Level::L3, Level::L2, b, rows);
+                c = c.saturating_add(self.dma(Level::L3, Level::L2, b, rows));
             }
-            match o.slicing {
-                Slicing::Stream { .. } => stream += c,
-                Slicing::ChanResident => per_ct += c,
-                Slicing::Whole => once += c,
-            }
+            let acc = match o.slicing {
+                Slicing::Stream { .. } => &mut stream,
+                Slicing::ChanResident => &mut per_ct,
+                Slicing::Whole => &mut once,
+            };
+            *acc = acc.saturating_add(c);
         }
         let w = model::tile_work(m, tile, res);
         let comp = cost::kernel_cycles(m.kind, &self.g.node(m.node).op, m.prec, &w, self.t);
-        once + nc * per_ct + nc * stream + n * comp.max(stream) - nc * stream.min(comp)
+        // Double buffering hides the shorter of transfer and compute per tile.
+        once.saturating_add(nc.saturating_mul(per_ct))
+            .saturating_add(nc.saturating_mul(stream))
+            .saturating_add(n.saturating_mul(comp.max(stream)))
+            .saturating_sub(nc.saturating_mul(stream.min(comp)))
     }
 
     /// Picks the cheapest tile that fits; errors with the minimum's shortfall.
