@@ -139,27 +139,7 @@ pub fn emit_c(
     if !names::is_c_identifier(&opts.net_name) {
         return Err(CodegenError::BadNetName(opts.net_name.clone()));
     }
-    let numbers = match quant {
-        Some(q) => Some(numbers::Numbers::new(q, graph).map_err(CodegenError::Quant)?),
-        None => None,
-    };
-    let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)?;
-    let mut sched = schedule::Schedule::new(context::C_VARY);
-    let mut ctx = context::build(
-        program,
-        graph,
-        numbers.as_ref(),
-        opts,
-        &blob,
-        &mut |_, j| {
-            let loopable = context::loopable(&j);
-            let (v, text) = context::job_value(&j)?;
-            sched.push(v, text, loopable);
-            Ok(())
-        },
-    )?;
-    context::set_steps(&mut ctx, &mut sched);
-    drop(sched);
+    let (ctx, blob, _) = scheduled_context(program, graph, quant, opts, None)?;
     let templates = render::Templates::load(opts.template_dir.as_deref())?;
     let mut files = Vec::new();
     for (path, template) in render::OUTPUTS {
@@ -177,23 +157,22 @@ pub fn emit_c(
     Ok(files)
 }
 
-/// The C schedule of `program` (see [`schedule`]): (jobs, job statements,
-/// loops), after checking the invariant that expanding the loops gives back
-/// every job's render data in order. For tests and measurements.
-pub fn check_c_schedule(
+/// The C template context of `program` with its schedule folded into loops
+/// (and the weight blob it addresses); `record` receives every job's render
+/// data in job order, for the loop invariant check.
+fn scheduled_context(
     program: &Program,
     graph: &Graph,
     quant: Option<&QuantizedGraph>,
     opts: &EmitOptions,
-) -> Result<(usize, usize, usize), String> {
+    mut record: Option<&mut Vec<tera::Value>>,
+) -> Result<(context::Context, weights::Blob, schedule::Schedule), CodegenError> {
     let numbers = match quant {
-        Some(q) => Some(numbers::Numbers::new(q, graph)?),
+        Some(q) => Some(numbers::Numbers::new(q, graph).map_err(CodegenError::Quant)?),
         None => None,
     };
-    let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)
-        .map_err(|e| e.to_string())?;
+    let blob = weights::build_blob(program, graph, numbers.as_ref(), opts.unknown_weights)?;
     let mut sched = schedule::Schedule::new(context::C_VARY);
-    let mut want = Vec::new();
     let mut ctx = context::build(
         program,
         graph,
@@ -203,13 +182,29 @@ pub fn check_c_schedule(
         &mut |_, j| {
             let loopable = context::loopable(&j);
             let (v, text) = context::job_value(&j)?;
-            want.push(v.clone());
+            if let Some(r) = record.as_mut() {
+                r.push(v.clone());
+            }
             sched.push(v, text, loopable);
             Ok(())
         },
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     context::set_steps(&mut ctx, &mut sched);
+    Ok((ctx, blob, sched))
+}
+
+/// The C schedule of `program` (see [`schedule`]): (jobs, job statements,
+/// loops), after checking the invariant that expanding the loops gives back
+/// every job's render data in order. For tests and measurements.
+pub fn check_c_schedule(
+    program: &Program,
+    graph: &Graph,
+    quant: Option<&QuantizedGraph>,
+    opts: &EmitOptions,
+) -> Result<(usize, usize, usize), String> {
+    let mut want = Vec::new();
+    let (ctx, _, sched) = scheduled_context(program, graph, quant, opts, Some(&mut want))
+        .map_err(|e| e.to_string())?;
     let got = sched.expand();
     if got.len() != want.len() {
         return Err(format!(
