@@ -284,6 +284,33 @@ typedef struct {
 } gapc_gather_args_t;
 void gapc_gather_rows(void *args); /* splits indices */
 
+/* Slice and Pad of a tile, any element type (elem_bytes 1..4): output
+ * element (j_0, .., j_{rank-1}) reads input index i_d = first[d] + j_d * step[d]
+ * on every axis d. An index outside [0, extent[d]) takes the border: the
+ * constant `value` (its elem_bytes low bytes, little-endian), the nearest edge,
+ * or the reflection without repeating the edge (period 2 * (extent - 1)),
+ * as ONNX Pad. The source tile starts at input index origin[d] with byte
+ * strides src_strides; the output tile has byte strides dst_strides. Splits
+ * the outermost output dimension; each element is one copy, so the result
+ * does not depend on the core count. */
+#define GAPC_REMAP_MAX_RANK 8
+typedef enum { GAPC_BORDER_CONSTANT = 0, GAPC_BORDER_EDGE = 1, GAPC_BORDER_REFLECT = 2 } gapc_border_t;
+typedef struct {
+    const uint8_t *src;
+    uint8_t *dst;
+    uint32_t rank, elem_bytes;
+    uint32_t shape[GAPC_REMAP_MAX_RANK];       /* output tile extents */
+    uint32_t dst_strides[GAPC_REMAP_MAX_RANK]; /* bytes */
+    uint32_t src_strides[GAPC_REMAP_MAX_RANK]; /* bytes per input index */
+    int32_t first[GAPC_REMAP_MAX_RANK];
+    int32_t step[GAPC_REMAP_MAX_RANK];
+    uint32_t extent[GAPC_REMAP_MAX_RANK]; /* the whole input's extents */
+    uint32_t origin[GAPC_REMAP_MAX_RANK]; /* input index of the source tile's start */
+    gapc_border_t border;
+    uint32_t value;
+} gapc_remap_args_t;
+void gapc_remap_nd(void *args);
+
 typedef enum { GAPC_SCATTER_ADD = 0, GAPC_SCATTER_MAX = 1 } gapc_scatter_kind_t;
 /* y[idx[i]] (op)= src[i] for i = 0..n_src-1 in index order, f16 rows,
  * storage-rounded (add_f16; max keeps y unless f32(src) > f32(y)). Each

@@ -1,6 +1,6 @@
 /*
  * Cluster fp16/bf16 kernels: LayerNorm, softmax, FC, gather, scatter-add/max,
- * elementwise ops and conversions. All arithmetic is the numerics contract's
+ * elementwise ops and conversions; the Slice/Pad remap of any element type. All arithmetic is the numerics contract's
  * (gapc_numerics.h); kernels only split rows/elements across cores.
  */
 #include "gapc_kernels.h"
@@ -76,6 +76,80 @@ void gapc_gather_rows(void *args)
             }
         } else {
             memcpy(dst, (const uint8_t *)a->table + (size_t)k * row_bytes, row_bytes);
+        }
+    }
+}
+
+/* Input index of index i on an axis of extent n under the border; -1 for
+ * the constant. n > 0 unless the border is the constant. */
+static int64_t remap_index(int64_t i, int64_t n, gapc_border_t border)
+{
+    if (i >= 0 && i < n) {
+        return i;
+    }
+    if (border == GAPC_BORDER_EDGE) {
+        return i < 0 ? 0 : n - 1;
+    }
+    if (border == GAPC_BORDER_REFLECT) {
+        if (n == 1) {
+            return 0;
+        }
+        int64_t period = 2 * (n - 1);
+        int64_t m = i % period;
+        if (m < 0) {
+            m += period;
+        }
+        return m >= n ? period - m : m;
+    }
+    return -1;
+}
+
+void gapc_remap_nd(void *args)
+{
+    const gapc_remap_args_t *a = (const gapc_remap_args_t *)args;
+    uint32_t rank = a->rank;
+    if (rank == 0 || rank > GAPC_REMAP_MAX_RANK || a->elem_bytes == 0 || a->elem_bytes > 4) {
+        return;
+    }
+    for (uint32_t d = 0; d < rank; d++) {
+        if (a->shape[d] == 0 || (a->extent[d] == 0 && a->border != GAPC_BORDER_CONSTANT)) {
+            return;
+        }
+    }
+    uint8_t value[4] = { (uint8_t)a->value, (uint8_t)(a->value >> 8), (uint8_t)(a->value >> 16),
+                         (uint8_t)(a->value >> 24) };
+    uint32_t start, end;
+    gapc_core_split(a->shape[0], &start, &end);
+    if (start >= end) {
+        return;
+    }
+    /* Odometer over this core's output elements, innermost axis fastest. */
+    uint32_t idx[GAPC_REMAP_MAX_RANK] = { 0 };
+    idx[0] = start;
+    for (;;) {
+        size_t dof = 0;
+        int64_t so = 0;
+        int fill = 0;
+        for (uint32_t d = 0; d < rank; d++) {
+            dof += (size_t)idx[d] * a->dst_strides[d];
+            int64_t i = remap_index((int64_t)a->first[d] + (int64_t)idx[d] * a->step[d], a->extent[d],
+                                    a->border);
+            if (i < 0) {
+                fill = 1;
+            } else {
+                so += (i - (int64_t)a->origin[d]) * (int64_t)a->src_strides[d];
+            }
+        }
+        memcpy(a->dst + dof, fill ? value : a->src + so, a->elem_bytes);
+        uint32_t d = rank;
+        while (d-- > 0) {
+            if (++idx[d] < (d == 0 ? end : a->shape[d])) {
+                break;
+            }
+            if (d == 0) {
+                return;
+            }
+            idx[d] = 0;
         }
     }
 }

@@ -600,6 +600,61 @@ TEST(bundle_adjust_runs_on_core0)
     CHECK_EQ_INT(st, 1);
 }
 
+TEST(remap_pads_and_slices)
+{
+    /* x = [[1 2 3] [4 5 6]] (int8), padded by 1 row before and 2 columns
+     * on both sides: constant 9, edge, reflect. */
+    const int8_t x[6] = {1, 2, 3, 4, 5, 6};
+    static const int8_t want[3][21] = {
+        {9, 9, 9, 9, 9, 9, 9, 9, 9, 1, 2, 3, 9, 9, 9, 9, 4, 5, 6, 9, 9},
+        {1, 1, 1, 2, 3, 3, 3, 1, 1, 1, 2, 3, 3, 3, 4, 4, 4, 5, 6, 6, 6},
+        {6, 5, 4, 5, 6, 5, 4, 3, 2, 1, 2, 3, 2, 1, 6, 5, 4, 5, 6, 5, 4},
+    };
+    const gapc_border_t borders[3] = {GAPC_BORDER_CONSTANT, GAPC_BORDER_EDGE, GAPC_BORDER_REFLECT};
+    for (int b = 0; b < 3; b++) {
+        for (int c = 0; c < N_COUNTS; c++) {
+            int8_t y[21];
+            memset(y, 0x55, sizeof y);
+            gapc_remap_args_t a = {
+                .src = (const uint8_t *)x, .dst = (uint8_t *)y, .rank = 2, .elem_bytes = 1,
+                .shape = {3, 7}, .dst_strides = {7, 1}, .src_strides = {3, 1},
+                .first = {-1, -2}, .step = {1, 1}, .extent = {2, 3}, .origin = {0, 0},
+                .border = borders[b], .value = 9,
+            };
+            run_on(CORE_COUNTS[c], gapc_remap_nd, &a);
+            CHECK(memcmp(y, want[b], sizeof y) == 0);
+        }
+    }
+    /* Slice of a 16-bit [3][4]: rows 2, 0 (step -2), columns 1, 3 (step 2);
+     * the source tile is rows 0..2 at origin 0. Then a tile whose source
+     * starts at row 1 (origin 1) reading rows 1..2 reversed. */
+    const uint16_t m[12] = {0, 1, 2, 3, 10, 11, 12, 13, 20, 21, 22, 23};
+    uint16_t y[4];
+    gapc_remap_args_t s = {
+        .src = (const uint8_t *)m, .dst = (uint8_t *)y, .rank = 2, .elem_bytes = 2,
+        .shape = {2, 2}, .dst_strides = {4, 2}, .src_strides = {8, 2},
+        .first = {2, 1}, .step = {-2, 2}, .extent = {3, 4}, .origin = {0, 0},
+        .border = GAPC_BORDER_CONSTANT, .value = 0,
+    };
+    pi_cl_team_fork(8, gapc_remap_nd, &s);
+    CHECK_EQ_INT(y[0], 21);
+    CHECK_EQ_INT(y[1], 23);
+    CHECK_EQ_INT(y[2], 1);
+    CHECK_EQ_INT(y[3], 3);
+    s.src = (const uint8_t *)(m + 4);
+    s.first[0] = 2;
+    s.step[0] = -1;
+    s.origin[0] = 1;
+    pi_cl_team_fork(3, gapc_remap_nd, &s);
+    CHECK_EQ_INT(y[0], 21);
+    CHECK_EQ_INT(y[2], 11);
+    /* Nothing is written for a rank the struct cannot hold. */
+    s.rank = GAPC_REMAP_MAX_RANK + 1;
+    y[0] = 77;
+    gapc_remap_nd(&s);
+    CHECK_EQ_INT(y[0], 77);
+}
+
 int main(void)
 {
     RUN(conv3x3_on_4x4_hand_computed);
@@ -615,6 +670,7 @@ int main(void)
     RUN(layernorm_and_softmax_kernels_match_numerics);
     RUN(fc_f16_matches_linear);
     RUN(gather_and_scatter_rows);
+    RUN(remap_pads_and_slices);
     RUN(patchcorr_hand_and_direct);
     RUN(bundle_adjust_runs_on_core0);
     RUN(elementwise_and_conversions);

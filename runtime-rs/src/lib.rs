@@ -43,7 +43,7 @@ pub use split::{team, Split};
 pub mod prelude {
     pub use crate::bundle::{bundle_adjust_f32, BundleAdjustF32};
     pub use crate::convert::{convert, Convert, Cvt};
-    pub use crate::datamove::{copy_nd, CopyNd};
+    pub use crate::datamove::{copy_nd, remap_nd, Border, CopyNd, Remap};
     pub use crate::error::{Error, Level};
     pub use crate::kernels_f16::{
         elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel, patchcorr_f16,

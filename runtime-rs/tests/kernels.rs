@@ -4,7 +4,7 @@
 //! independence: 1, 2, 3 and 8 cores and a direct call give the same bytes.
 
 use gapc_rt::convert::{convert, Convert, Cvt};
-use gapc_rt::datamove::{copy_nd, CopyNd};
+use gapc_rt::datamove::{copy_nd, remap_nd, Border, CopyNd, Remap};
 use gapc_rt::kernels_f16::*;
 use gapc_rt::kernels_i8::*;
 use gapc_rt::ne16::*;
@@ -1421,4 +1421,92 @@ fn lut_i8_indexes_by_value_plus_128_in_place_too() {
         table: &table,
     };
     assert!(gapc_rt::prelude::lut_i8(&a, &mut y, gapc_rt::team(1).next().unwrap()).is_err());
+}
+
+#[test]
+fn remap_pads_and_slices_like_runtime_c() {
+    // The runtime-c test `remap_pads_and_slices`: [[1 2 3] [4 5 6]] padded by
+    // one row before and two columns on both sides.
+    let x: [u8; 6] = [1, 2, 3, 4, 5, 6];
+    let want: [[u8; 21]; 3] = [
+        [
+            9, 9, 9, 9, 9, 9, 9, 9, 9, 1, 2, 3, 9, 9, 9, 9, 4, 5, 6, 9, 9,
+        ],
+        [
+            1, 1, 1, 2, 3, 3, 3, 1, 1, 1, 2, 3, 3, 3, 4, 4, 4, 5, 6, 6, 6,
+        ],
+        [
+            6, 5, 4, 5, 6, 5, 4, 3, 2, 1, 2, 3, 2, 1, 6, 5, 4, 5, 6, 5, 4,
+        ],
+    ];
+    for (b, w) in [Border::Constant, Border::Edge, Border::Reflect]
+        .into_iter()
+        .zip(want)
+    {
+        let a = Remap {
+            src: &x,
+            elem_bytes: 1,
+            shape: &[3, 7],
+            dst_strides: &[7, 1],
+            src_strides: &[3, 1],
+            first: &[-1, -2],
+            step: &[1, 1],
+            extent: &[2, 3],
+            origin: &[0, 0],
+            border: b,
+            value: 9,
+        };
+        assert_eq!(
+            all_splits(&[0x55; 21], |y, s| remap_nd(&a, y, s).unwrap()),
+            w
+        );
+    }
+    // A 16-bit slice with negative and positive steps, then a source tile
+    // that starts at row 1.
+    let m: Vec<u8> = [0u16, 1, 2, 3, 10, 11, 12, 13, 20, 21, 22, 23]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let s = Remap {
+        src: &m,
+        elem_bytes: 2,
+        shape: &[2, 2],
+        dst_strides: &[4, 2],
+        src_strides: &[8, 2],
+        first: &[2, 1],
+        step: &[-2, 2],
+        extent: &[3, 4],
+        origin: &[0, 0],
+        border: Border::Constant,
+        value: 0,
+    };
+    let y = all_splits(&[0; 8], |y, sp| remap_nd(&s, y, sp).unwrap());
+    assert_eq!(u16s(&y), vec![21, 23, 1, 3]);
+    let tile = Remap {
+        src: &m[8..],
+        first: &[2, 1],
+        step: &[-1, 2],
+        origin: &[1, 0],
+        ..s
+    };
+    let y = all_splits(&[0; 8], |y, sp| remap_nd(&tile, y, sp).unwrap());
+    assert_eq!(u16s(&y), vec![21, 23, 11, 13]);
+    // Reading before the source tile, a short destination, a bad rank.
+    let before = Remap {
+        origin: &[2, 0],
+        ..tile
+    };
+    assert!(matches!(
+        remap_nd(&before, &mut [0; 8], Split::ALL),
+        Err(Error::Shape { .. })
+    ));
+    assert!(matches!(
+        remap_nd(&s, &mut [0; 7], Split::ALL),
+        Err(Error::Operand { operand: "dst", .. })
+    ));
+    let no_rank = Remap { shape: &[], ..s };
+    assert!(matches!(
+        remap_nd(&no_rank, &mut [0; 8], Split::ALL),
+        Err(Error::Shape { .. })
+    ));
 }

@@ -70,6 +70,11 @@ pub fn mapped_kernels() -> &'static [MappedKernel] {
             runtime: "gapc_cg_copy_nd (network_support.c)",
             covers: "Transpose, Reshape/Flatten/Squeeze/Unsqueeze/Identity; ConstantOfShape (gapc_cg_fill)",
         },
+        MappedKernel {
+            kernel: "ClusterDataMove",
+            runtime: "gapc_remap_nd",
+            covers: "Slice (any steps), Pad (constant/edge/reflect, negative pads)",
+        },
     ]
 }
 
@@ -918,6 +923,9 @@ fn map(
         KernelKind::ClusterDataMove if matches!(op, Some(Op::ConstantOfShape { .. })) => {
             fill(p, k, op, c)?
         }
+        KernelKind::ClusterDataMove if matches!(op, Some(Op::Slice | Op::Pad { .. })) => {
+            remap(p, g, numbers, k, op, c)?
+        }
         KernelKind::ClusterDataMove => data_move(p, k, op, c)?,
         KernelKind::ClusterFcF16 => {
             let (x, w, par, y) = weighted()?;
@@ -1532,4 +1540,187 @@ fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Re
         array("src_strides", &src),
     ];
     Ok(())
+}
+
+/// Slice and Pad of a tile (`gapc_remap_nd`): output index `j` of axis `d`
+/// reads input index `first + j * step`, Pad's indices outside the input
+/// take its mode. Their parameters are compile-time constants (the planner
+/// gives them no buffer); the input operand is whole along the axes the op
+/// changes and follows the output tile along the others.
+fn remap(
+    p: &Program,
+    g: &Graph,
+    numbers: Option<&Numbers>,
+    k: &Kernel,
+    op: Option<&Op>,
+    c: &mut KernelCall,
+) -> Result<(), String> {
+    let op = op.ok_or("data movement of a node not in the graph")?;
+    let node = g.node(k.node);
+    let reads = k
+        .operands
+        .iter()
+        .filter(|o| o.access == Access::Read)
+        .count();
+    if reads != 1 {
+        return Err(format!(
+            "{} with {} non-constant inputs (its parameters must be constants)",
+            op.name(),
+            reads
+        ));
+    }
+    let x = operand(p, k, OperandRole::Input(0)).ok_or("no input operand")?;
+    let y = operand(p, k, OperandRole::Output(0)).ok_or("no output operand")?;
+    let full: Vec<usize> = g
+        .value(node.input(0).ok_or("no data input")?)
+        .ty
+        .shape
+        .static_dims()
+        .ok_or("dynamic shape")?;
+    let rank = y.shape.len();
+    let elem = y.dtype.size_bytes() as u64;
+    if x.shape.len() != rank || full.len() != rank || x.dtype.size_bytes() as u64 != elem {
+        return Err("input and output tiles differ in rank or element size".into());
+    }
+    if rank == 0 || rank > crate::context::MAX_OPERAND_RANK || !(1..=4).contains(&elem) {
+        return Err(format!("rank {rank} / {elem}-byte elements"));
+    }
+    let ints = |i: usize| -> Result<Option<Vec<i64>>, String> {
+        match node.input(i) {
+            None => Ok(None),
+            Some(v) => g
+                .const_data(v)
+                .and_then(|t| t.data().to_i64_vec())
+                .map(Some)
+                .ok_or_else(|| format!("input {i} is not an integer constant")),
+        }
+    };
+    let need = |i: usize| ints(i)?.ok_or_else(|| format!("input {i} is missing"));
+    // Per axis: (input index of output index 0, step, unchanged axis).
+    let (axes, border, bits): (Vec<(i64, i64, bool)>, &str, u32) = match op {
+        Op::Slice => {
+            let plan = gapc_ir::movement::slice_axes(
+                &full,
+                &need(1)?,
+                &need(2)?,
+                ints(3)?.as_deref(),
+                ints(4)?.as_deref(),
+            )?;
+            let axes = plan
+                .iter()
+                .zip(&full)
+                .map(|(a, &d)| (a.start, a.step, a.is_identity(d)))
+                .collect();
+            (axes, "GAPC_BORDER_CONSTANT", 0)
+        }
+        Op::Pad { mode } => {
+            let (begin, end) =
+                gapc_ir::movement::pad_amounts(rank, &need(1)?, ints(3)?.as_deref())?;
+            let axes = begin
+                .iter()
+                .zip(&end)
+                .map(|(&b, &e)| (-b, 1, b == 0 && e == 0))
+                .collect();
+            let border = match mode {
+                gapc_ir::PadMode::Constant => "GAPC_BORDER_CONSTANT",
+                gapc_ir::PadMode::Edge => "GAPC_BORDER_EDGE",
+                gapc_ir::PadMode::Reflect => "GAPC_BORDER_REFLECT",
+            };
+            (axes, border, pad_value_bits(g, numbers, k, y.dtype)?)
+        }
+        other => return Err(format!("{} is not a Slice or Pad", other.name())),
+    };
+    let origin = &k.geometry.out_origin;
+    let fits = |v: i64, what: &str| -> Result<i64, String> {
+        i32::try_from(v)
+            .map(i64::from)
+            .map_err(|_| format!("{what} {v} does not fit the kernel's int32"))
+    };
+    let (mut first, mut step, mut extent, mut src_origin) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for d in 0..rank {
+        let o = origin.get(d).copied().unwrap_or(0) as i64;
+        let (s0, st, same) = axes[d];
+        // The source tile is the whole axis, or (unchanged axes) the output's.
+        let from = if x.shape[d] == full[d] as u64 {
+            0
+        } else if same && x.shape[d] == y.shape[d] {
+            o
+        } else {
+            return Err(format!(
+                "input tile {:?} of {full:?} is cut along axis {d}, which the op changes",
+                x.shape
+            ));
+        };
+        first.push(fits(s0 + o * st, "first index")?);
+        step.push(fits(st, "step")?);
+        extent.push(full[d] as u64);
+        src_origin.push(from as u64);
+    }
+    let signed = |name: &'static str, v: &[i64]| Field {
+        value: v
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        ..array(name, &[])
+    };
+    c.call = "fork";
+    c.args_type = "gapc_remap_args_t";
+    c.entry = "gapc_remap_nd";
+    c.fields = vec![
+        ptr("src", "const uint8_t", x.level, x.offset),
+        ptr("dst", "uint8_t", y.level, y.offset),
+        int("rank", rank as u64),
+        int("elem_bytes", elem),
+        array("shape", y.shape),
+        array("dst_strides", y.strides),
+        array("src_strides", x.strides),
+        signed("first", &first),
+        signed("step", &step),
+        array("extent", &extent),
+        array("origin", &src_origin),
+        sym("border", border),
+        int("value", u64::from(bits)),
+    ];
+    Ok(())
+}
+
+/// A constant Pad's value in the output's storage type, as the bits the
+/// kernel writes: int8 on the tensor's grid (`gapc_quant::ptq::pad_value_i8`,
+/// as the reference), floats rounded to nearest even, integers as they are.
+fn pad_value_bits(
+    g: &Graph,
+    numbers: Option<&Numbers>,
+    k: &Kernel,
+    storage: DType,
+) -> Result<u32, String> {
+    let node = g.node(k.node);
+    let v = match node.input(2) {
+        None => 0.0,
+        Some(v) => {
+            let t = g.const_data(v).ok_or("the pad value is not a constant")?;
+            match t.data().to_f64_vec().as_slice() {
+                [] => 0.0,
+                [x] => *x,
+                _ => return Err("the pad value is not one element".into()),
+            }
+        }
+    };
+    Ok(match storage {
+        DType::I8 => {
+            let out = *node.outputs.first().ok_or("no output")?;
+            let num = numbers.ok_or("an int8 pad value needs the quantizer's tables")?;
+            let Some(gapc_quant::Storage::Int8 { scale, zero_point }) = num.storage(out) else {
+                return Err("the int8 Pad output has no int8 quantization".into());
+            };
+            u32::from(gapc_quant::ptq::pad_value_i8(v as f32, *scale, *zero_point) as u8)
+        }
+        DType::F32 => (v as f32).to_bits(),
+        DType::F16 => u32::from(half::f16::from_f32(v as f32).to_bits()),
+        DType::BF16 => u32::from(half::bf16::from_f32(v as f32).to_bits()),
+        DType::I32 if v.fract() == 0.0 && v.abs() <= f64::from(i32::MAX) => v as i32 as u32,
+        DType::U8 | DType::Bool if (0.0..=255.0).contains(&v) => v as u8 as u32,
+        d => return Err(format!("pad value {v} in {d} storage")),
+    })
 }

@@ -160,7 +160,7 @@ struct Span {
 /// One field of a gapc-rt argument struct, formatted by the template by `kind`:
 /// `lit` (value as it is), `slice` (input `slot`), `input`/`inplace`
 /// (`Input::Bytes`/`Input::InPlace`), `some`/`none` (optional slice), `f32`
-/// (bits), `u32s` (array), `ne16w` (NE16 bit-plane weights in `slot`),
+/// (bits), `u32s` (array literal, also of signed values), `ne16w` (NE16 bit-plane weights in `slot`),
 /// `params`/`ne16params` (packed parameter operand
 /// in `slot`, `values`: zero point, qmin, qmax resp. the output type and
 /// scale bits),
@@ -656,6 +656,7 @@ fn translate(
         "gapc_clip_i8_args_t" => ("ClipI8", "clip_i8", "y"),
         "gapc_lut_i8_args_t" => ("LutI8", "lut_i8", "y"),
         "gapc_cg_copy_args_t" => ("CopyNd", "copy_nd", "dst"),
+        "gapc_remap_args_t" => ("Remap", "remap_nd", "dst"),
         "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
         "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
@@ -921,6 +922,29 @@ fn translate(
             for n in ["shape", "dst_strides", "src_strides"] {
                 fields.push(field(n, "u32s", val(n)?));
             }
+        }
+        "Remap" => {
+            fields.push(slice("src", must(slot("src", false)?, "src")?));
+            fields.push(field("elem_bytes", "lit", val("elem_bytes")?));
+            for n in [
+                "shape",
+                "dst_strides",
+                "src_strides",
+                "first",
+                "step",
+                "extent",
+                "origin",
+            ] {
+                fields.push(field(n, "u32s", val(n)?));
+            }
+            let border = match val("border")?.as_str() {
+                "GAPC_BORDER_CONSTANT" => "Border::Constant",
+                "GAPC_BORDER_EDGE" => "Border::Edge",
+                "GAPC_BORDER_REFLECT" => "Border::Reflect",
+                b => return Err(format!("border {b}")),
+            };
+            fields.push(field("border", "lit", border));
+            fields.push(field("value", "lit", val("value")?));
         }
         "LayerNormF16" => {
             fields.push(input("x", slot("x", true)?));

@@ -9,6 +9,7 @@ use crate::util::{
     bail, elems, for_dtype, int_values, norm_axis, numel, opt, req, strides, take, tensor, Elem,
     OpResult, FILL,
 };
+use gapc_ir::movement::{pad_amounts, slice_axes};
 use gapc_ir::{PadMode, Tensor};
 
 type AxisMap = Vec<Option<usize>>;
@@ -121,70 +122,26 @@ pub(crate) fn slice(inputs: &[Option<&Tensor>]) -> OpResult<Tensor> {
     let x = req(inputs, 0, "data")?;
     let starts = int_values(req(inputs, 1, "starts")?, "Slice starts")?;
     let ends = int_values(req(inputs, 2, "ends")?, "Slice ends")?;
-    let r = x.rank();
-    let axes: Vec<i64> = match opt(inputs, 3) {
-        Some(a) => int_values(a, "Slice axes")?,
-        None => (0..starts.len() as i64).collect(),
-    };
-    let steps: Vec<i64> = match opt(inputs, 4) {
-        Some(s) => int_values(s, "Slice steps")?,
-        None => vec![1; starts.len()],
-    };
-    if ends.len() != starts.len() || axes.len() != starts.len() || steps.len() != starts.len() {
-        bail!("Slice starts {starts:?}, ends {ends:?}, axes {axes:?}, steps {steps:?} differ in length");
-    }
+    let axes = opt(inputs, 3)
+        .map(|a| int_values(a, "Slice axes"))
+        .transpose()?;
+    let steps = opt(inputs, 4)
+        .map(|s| int_values(s, "Slice steps"))
+        .transpose()?;
     let d = x.dims();
     let st = strides(d);
-    // per axis: (start, step, count), default the whole axis
-    let mut plan: Vec<(i128, i128, usize)> = d.iter().map(|&e| (0, 1, e)).collect();
-    let mut done = vec![false; r];
-    for i in 0..starts.len() {
-        let ax = norm_axis(axes[i], r)?;
-        if std::mem::replace(&mut done[ax], true) {
-            bail!("Slice axes {axes:?} repeat axis {ax}");
-        }
-        let dim = d[ax] as i128;
-        let step = steps[i] as i128;
-        if step == 0 {
-            bail!("Slice step on axis {ax} is 0");
-        }
-        let norm = |v: i64| {
-            let v = v as i128;
-            if v < 0 {
-                v + dim
-            } else {
-                v
-            }
-        };
-        let (s, e) = if step > 0 {
-            (norm(starts[i]).clamp(0, dim), norm(ends[i]).clamp(0, dim))
-        } else {
-            (
-                norm(starts[i]).clamp(0, (dim - 1).max(0)),
-                norm(ends[i]).clamp(-1, dim - 1),
-            )
-        };
-        let count = if step > 0 {
-            if e > s {
-                (e - s + step - 1) / step
-            } else {
-                0
-            }
-        } else if s > e {
-            (s - e + (-step) - 1) / (-step)
-        } else {
-            0
-        };
-        plan[ax] = (s, step, count as usize);
-    }
-    let mut maps = Vec::with_capacity(r);
-    for (ax, &(s, step, count)) in plan.iter().enumerate() {
-        let m: AxisMap = (0..count as i128)
-            .map(|j| Some(((s + j * step) as usize) * st[ax]))
+    let plan = match slice_axes(d, &starts, &ends, axes.as_deref(), steps.as_deref()) {
+        Ok(p) => p,
+        Err(e) => bail!("{e}"),
+    };
+    let mut maps = Vec::with_capacity(d.len());
+    for (ax, p) in plan.iter().enumerate() {
+        let m: AxisMap = (0..p.count as i64)
+            .map(|j| Some(((p.start + j * p.step) as usize) * st[ax]))
             .collect();
         maps.push(m);
     }
-    let dims = plan.iter().map(|p| p.2).collect();
+    let dims = plan.iter().map(|p| p.count).collect();
     tensor(dims, take(x, &compose(&maps)?, None)?)
 }
 
@@ -193,26 +150,13 @@ pub(crate) fn pad(mode: PadMode, inputs: &[Option<&Tensor>]) -> OpResult<Tensor>
     let x = req(inputs, 0, "data")?;
     let pads = int_values(req(inputs, 1, "pads")?, "Pad pads")?;
     let r = x.rank();
-    let axes: Vec<usize> = match opt(inputs, 3) {
-        Some(a) => int_values(a, "Pad axes")?
-            .iter()
-            .map(|&v| norm_axis(v, r))
-            .collect::<OpResult<_>>()?,
-        None => (0..r).collect(),
+    let axes = opt(inputs, 3)
+        .map(|a| int_values(a, "Pad axes"))
+        .transpose()?;
+    let (begin, end) = match pad_amounts(r, &pads, axes.as_deref()) {
+        Ok(p) => p,
+        Err(e) => bail!("{e}"),
     };
-    if pads.len() != 2 * axes.len() {
-        bail!(
-            "Pad has {} pads for {} axes (need begins then ends)",
-            pads.len(),
-            axes.len()
-        );
-    }
-    let mut begin = vec![0i64; r];
-    let mut end = vec![0i64; r];
-    for (i, &ax) in axes.iter().enumerate() {
-        begin[ax] = pads[i];
-        end[ax] = pads[i + axes.len()];
-    }
     let fill = match opt(inputs, 2) {
         Some(v) if !v.is_empty() => {
             if v.dtype() != x.dtype() {

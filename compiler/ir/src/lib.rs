@@ -12,6 +12,7 @@
 
 mod dtype;
 mod graph;
+pub mod movement;
 mod op;
 mod printer;
 mod shape;

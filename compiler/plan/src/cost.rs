@@ -158,6 +158,10 @@ pub fn kernel_cycles(kind: KernelKind, op: &Op, prec: ExecPrecision, w: &Work, t
         KernelKind::Convert if matches!(op, Op::Cast { to } if to.is_float()) => {
             per_core(w.out_elems as f64 * CONVERT_CYCLES_PER_ELEM, cores) + sync
         }
+        // Tile choice charges NHWC's rank; the simulator the job's own.
+        KernelKind::ClusterDataMove if matches!(op, Op::Slice | Op::Pad { .. }) => {
+            gapc_program::kernel_cost::remap_cycles(w.out_elems, 4, cores) + sync
+        }
         KernelKind::ClusterDataMove | KernelKind::Convert => {
             per_core(w.out_elems as f64 * MOVE_CYCLES_PER_ELEM, cores) + sync
         }

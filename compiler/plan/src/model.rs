@@ -598,12 +598,16 @@ pub fn build(
             };
             for (i, inp) in node.inputs.iter().enumerate() {
                 let Some(v) = *inp else { continue };
+                if compile_time_input(g, op, i, v) {
+                    continue;
+                }
                 let idims = in_dims(g, n, i);
                 let in_axis = match &perm {
                     Some(p) => p.get(rows_axis).copied().unwrap_or(0),
                     None => rows_axis,
                 };
                 let follows = g.const_data(v).is_none()
+                    && !special.contains(&rows_axis)
                     && idims.len() == rank
                     && idims.get(in_axis) == out.get(rows_axis)
                     && out.get(rows_axis).copied().unwrap_or(1) > 1;
@@ -682,8 +686,53 @@ fn special_axes(g: &Graph, n: NodeId, op: &Op, rank: usize) -> Vec<usize> {
         }
         Op::Reduce(_) => (0..rank).collect(),
         Op::Gather { axis } => vec![norm_axis(*axis, in_dims(g, n, 0).len())],
+        Op::Slice | Op::Pad { .. } => moved_axes(g, n, op, rank),
         _ => Vec::new(),
     }
+}
+
+/// Inputs of a data move that are parameters resolved at compile time (a
+/// Slice's starts/ends/axes/steps, a Pad's pads/value/axes): the kernel call
+/// carries them, no buffer holds them.
+pub fn compile_time_input(g: &Graph, op: &Op, slot: usize, v: ValueId) -> bool {
+    matches!(op, Op::Slice | Op::Pad { .. }) && slot > 0 && g.const_data(v).is_some()
+}
+
+/// Axes a Slice or Pad changes (all of them when its parameters are not
+/// constants): tiles must not cut them, the input is read whole along them.
+fn moved_axes(g: &Graph, n: NodeId, op: &Op, rank: usize) -> Vec<usize> {
+    let node = g.node(n);
+    let ints = |i: usize| -> Option<Option<Vec<i64>>> {
+        match node.input(i) {
+            None => Some(None),
+            Some(v) => g.const_data(v)?.data().to_i64_vec().map(Some),
+        }
+    };
+    let dims: Vec<usize> = in_dims(g, n, 0).iter().map(|&d| d as usize).collect();
+    let moved: Option<Vec<usize>> = match op {
+        Op::Slice => (|| {
+            let (st, en) = (ints(1)??, ints(2)??);
+            let (ax, sp) = (ints(3)?, ints(4)?);
+            let p = gapc_ir::movement::slice_axes(&dims, &st, &en, ax.as_deref(), sp.as_deref())
+                .ok()?;
+            Some(
+                (0..dims.len())
+                    .filter(|&a| !p[a].is_identity(dims[a]))
+                    .collect(),
+            )
+        })(),
+        _ => (|| {
+            let pads = ints(1)??;
+            let ax = ints(3)?;
+            let (b, e) = gapc_ir::movement::pad_amounts(dims.len(), &pads, ax.as_deref()).ok()?;
+            Some(
+                (0..dims.len())
+                    .filter(|&a| b[a] != 0 || e[a] != 0)
+                    .collect(),
+            )
+        })(),
+    };
+    moved.unwrap_or_else(|| (0..rank).collect())
 }
 
 /// Bytes of packed weights per output channel.

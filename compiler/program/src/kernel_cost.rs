@@ -16,6 +16,21 @@ pub const PATCHCORR_MAC: (f64, f64) = (2.0, 3.0);
 /// 1 `fcvt.h.s`.
 pub const PATCHCORR_BLEND: (f64, f64) = (5.0, 8.0);
 
+/// `gapc_remap_nd` (Slice, Pad) per output element and axis: the input
+/// index (multiply-add), the border test (two compares) and the source
+/// offset (multiply-add).
+pub const REMAP_AXIS_INSTR: f64 = 4.0;
+/// `gapc_remap_nd` per output element besides the axes: the element load
+/// and store, the odometer step and its compare.
+pub const REMAP_ELEM_INSTR: f64 = 4.0;
+
+/// Per-core cycles of `gapc_remap_nd` writing `elems` elements of a
+/// rank-`rank` tile on `cores` cores (integer pipeline only).
+pub fn remap_cycles(elems: u64, rank: usize, cores: u32) -> u64 {
+    let per = REMAP_ELEM_INSTR + REMAP_AXIS_INSTR * rank as f64;
+    (elems as f64 / f64::from(cores.max(1))).ceil() as u64 * per.ceil() as u64
+}
+
 /// Per-core cycles of `count` items of `(int, fp)` instructions on `cores`
 /// single-issue cores sharing the target's FPUs (each FPU takes one
 /// instruction per cycle from the ⌈cores/fpus⌉ cores sharing it).

@@ -169,8 +169,9 @@ pub fn int8_capable(g: &Graph, n: NodeId) -> bool {
         | Op::Expand
         | Op::Gather { .. }
         | Op::Identity
-        | Op::Dropout => true,
-        Op::Pad { mode } => *mode == gapc_ir::PadMode::Constant,
+        | Op::Dropout
+        // Every pad mode moves elements (constant: the value on the input's grid).
+        | Op::Pad { .. } => true,
         // ReLU6-style clips: constant (scalar) bounds only.
         Op::Clip => node.inputs.iter().skip(1).flatten().all(|v| {
             g.const_data(*v)

@@ -166,6 +166,14 @@ pub struct QuantizedGraph {
     pub notices: Vec<String>,
 }
 
+/// A Pad's constant value `x` on the int8 grid of the padded tensor:
+/// `clamp(rne(x / scale) + zp)`. The reference and the emitted kernels both
+/// take it from here.
+pub fn pad_value_i8(x: f32, scale: f32, zero_point: i32) -> i8 {
+    let q = gapc_numerics::float::round_half_even_f32(x / scale);
+    q.saturating_add(zero_point).clamp(-128, 127) as i8
+}
+
 /// `(activation slot, c)` when a Mul/Div has one positive scalar constant.
 pub fn positive_scalar_const(g: &Graph, node: &Node) -> Option<(usize, f32)> {
     let scalar = |slot: usize| -> Option<f32> {

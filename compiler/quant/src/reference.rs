@@ -386,11 +386,13 @@ fn exec_node(qg: &QuantizedGraph, n: NodeId, ins: &[Option<&Tensor>]) -> R<Vec<T
                         )
                         .map_err(|e| e.to_string())?,
                     ),
-                    // Pad constant value: real → centered integer.
+                    // Pad constant value: real → the input's grid, centered.
                     Some(t) if t.dtype() == DType::F32 => {
                         let v: Vec<f32> = f32s(t)?
                             .iter()
-                            .map(|&x| gapc_numerics::float::round_half_even_f32(x / scale) as f32)
+                            .map(|&x| {
+                                (i32::from(crate::ptq::pad_value_i8(x, scale, zp)) - zp) as f32
+                            })
                             .collect();
                         Some(Tensor::from_f32(t.dims().to_vec(), v).map_err(|e| e.to_string())?)
                     }

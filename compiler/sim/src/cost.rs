@@ -198,6 +198,10 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 .unwrap_or(out);
             mix_cycles(t, upd, SCATTER_F16, cores)
         }
+        KernelKind::ClusterDataMove if matches!(op, "Slice" | "Pad") => {
+            let rank = first(k, OperandRole::Output(0)).map_or(1, |o| o.shape.len());
+            gapc_program::kernel_cost::remap_cycles(out, rank, cores)
+        }
         KernelKind::ClusterDataMove => {
             let bytes: u64 = k
                 .operands
