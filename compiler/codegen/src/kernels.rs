@@ -72,6 +72,11 @@ pub fn mapped_kernels() -> &'static [MappedKernel] {
         },
         MappedKernel {
             kernel: "ClusterDataMove",
+            runtime: "gapc_cg_copy_nd / gapc_concat_i8",
+            covers: "Concat, one call per input (int8 inputs on another grid rescaled)",
+        },
+        MappedKernel {
+            kernel: "ClusterDataMove",
             runtime: "gapc_remap_nd",
             covers: "Slice (any steps), Pad (constant/edge/reflect, negative pads)",
         },
@@ -208,8 +213,9 @@ pub struct KernelCall {
     /// Images of a batched tile: the call runs once per image (`bptr`
     /// fields advance), 1 for unbatched calls.
     pub batch: u64,
-    /// `call == "copies"`: several `gapc_cg_copy_nd` calls in order (one per
-    /// input of a concat), each with its own fields.
+    /// `call == "copies"`: several calls of `entry` in order (one per input
+    /// of a concat: `gapc_cg_copy_nd`, or `gapc_concat_i8` when int8 inputs
+    /// are rescaled), each with its own fields.
     pub copies: Vec<Vec<Field>>,
 }
 
@@ -915,7 +921,7 @@ fn map(
             }
         }
         KernelKind::ClusterDataMove if matches!(op, Some(Op::Concat { .. })) => {
-            concat(p, g, k, op, c)?
+            concat(p, g, numbers, k, op, c)?
         }
         KernelKind::ClusterDataMove if matches!(op, Some(Op::Gather { .. })) => {
             gather(p, g, k, op, c)?
@@ -1324,12 +1330,37 @@ fn gather(
 fn concat(
     p: &Program,
     g: &Graph,
+    numbers: Option<&Numbers>,
     k: &Kernel,
     op: Option<&Op>,
     c: &mut KernelCall,
 ) -> Result<(), String> {
     let Some(Op::Concat { axis }) = op else {
         return Err("not a concat".into());
+    };
+    // int8 inputs on other grids than the output's are rescaled
+    // (`gapc_concat_i8`, one call per input); otherwise plain copies.
+    let rescale = match numbers {
+        Some(num)
+            if operand(p, k, OperandRole::Output(0)).is_some_and(|y| y.dtype == DType::I8) =>
+        {
+            match num.node(k.node)? {
+                NodeQuant::Concat { zp_in, requant } => {
+                    let identity = |(z, r): (&i32, &gapc_numerics::int8::Requant)| {
+                        r.mult == gapc_numerics::int8::Multiplier::ONE
+                            && *z == r.zero_point
+                            && (r.qmin, r.qmax) == (-128, 127)
+                    };
+                    if zp_in.iter().zip(requant).all(identity) {
+                        None
+                    } else {
+                        Some((zp_in.clone(), requant.clone()))
+                    }
+                }
+                _ => return Err("the quantizer did not make this concat int8".into()),
+            }
+        }
+        _ => None,
     };
     let y = operand(p, k, OperandRole::Output(0)).ok_or("no output operand")?;
     let rank = y.shape.len();
@@ -1384,15 +1415,43 @@ fn concat(
                 crate::context::MAX_OPERAND_RANK
             ));
         }
-        c.copies.push(vec![
-            ptr("dst", "uint8_t", y.level, y.offset + at * y.strides[ax]),
-            ptr("src", "const uint8_t", x.level, x.offset + src_off),
-            int("rank", rank as u64),
-            int("elem_bytes", elem),
-            array("shape", &shape),
-            array("dst_strides", y.strides),
-            array("src_strides", x.strides),
-        ]);
+        if let Some((zp_in, requant)) = &rescale {
+            let slot = node.inputs[..i].iter().flatten().count();
+            let (Some(z), Some(r)) = (zp_in.get(slot), requant.get(slot)) else {
+                return Err(format!("input {i} has no rescale parameters"));
+            };
+            if !contiguous(y.shape, y.strides, 1) || !contiguous(&shape, x.strides, 1) {
+                return Err(format!(
+                    "rescaled concat input {i} is not a contiguous tile"
+                ));
+            }
+            let inner: u64 = y.shape[ax + 1..].iter().product();
+            let row = RequantRow::of(r);
+            c.copies.push(vec![
+                ptr("in", "const int8_t", x.level, x.offset + src_off),
+                ptr("out", "int8_t", y.level, y.offset),
+                int("pixels", y.shape[..ax].iter().product()),
+                int("in_c", len * inner),
+                int("out_c", y.shape[ax] * inner),
+                int("c_offset", at * inner),
+                sint("zp_in", i64::from(*z)),
+                int("rq.scale", u64::from(row.scale)),
+                int("rq.shift", u64::from(row.shift)),
+                sint("rq.zero_point", i64::from(row.zero_point)),
+                sint("rq.qmin", i64::from(row.qmin)),
+                sint("rq.qmax", i64::from(row.qmax)),
+            ]);
+        } else {
+            c.copies.push(vec![
+                ptr("dst", "uint8_t", y.level, y.offset + at * y.strides[ax]),
+                ptr("src", "const uint8_t", x.level, x.offset + src_off),
+                int("rank", rank as u64),
+                int("elem_bytes", elem),
+                array("shape", &shape),
+                array("dst_strides", y.strides),
+                array("src_strides", x.strides),
+            ]);
+        }
         at += len;
     }
     if at != y.shape[ax] {
@@ -1402,8 +1461,13 @@ fn concat(
         ));
     }
     c.call = "copies";
-    c.entry = "gapc_cg_copy_nd";
-    c.args_type = "gapc_cg_copy_args_t";
+    if rescale.is_some() {
+        c.entry = "gapc_concat_i8";
+        c.args_type = "gapc_concat_i8_args_t";
+    } else {
+        c.entry = "gapc_cg_copy_nd";
+        c.args_type = "gapc_cg_copy_args_t";
+    }
     Ok(())
 }
 

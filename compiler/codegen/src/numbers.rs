@@ -91,41 +91,69 @@ impl<'a> Numbers<'a> {
             .unwrap_or(0)
     }
 
-    /// The quantized graph's data for canonical constant `v` (int8/int32
-    /// after quantization, f16/bf16 after conversion), when it has one.
-    pub fn constant(&self, v: ValueId) -> Option<&'a gapc_ir::Tensor> {
-        (v.index() < self.qg.original_values)
-            .then(|| self.qg.graph.const_data(v))
-            .flatten()
+    /// The quantized graph's data for constant `v` of the planned graph in
+    /// storage `dtype`: `v` itself when the quantizer stored it so, else the
+    /// constant the quantizer put in its place where a canonical node reads
+    /// it (an int8 operand of an Add/Concat/MatMul, quantized with its own
+    /// range). Planner copies of a constant are found through the same
+    /// reader slots.
+    pub fn constant_as(&self, v: ValueId, dtype: DType) -> Option<&'a gapc_ir::Tensor> {
+        let qg = &self.qg.graph;
+        if v.index() < self.qg.original_values {
+            if let Some(t) = qg.const_data(v).filter(|t| t.dtype() == dtype) {
+                return Some(t);
+            }
+        }
+        for &n in self.planned.order() {
+            if !self.is_canonical(n) || !qg.is_live(n) {
+                continue;
+            }
+            for (i, inp) in self.planned.node(n).inputs.iter().enumerate() {
+                if *inp != Some(v) {
+                    continue;
+                }
+                let w = qg.node(n).inputs.get(i).copied().flatten();
+                if let Some(t) = w.and_then(|w| qg.const_data(w)) {
+                    if t.dtype() == dtype {
+                        return Some(t);
+                    }
+                }
+            }
+        }
+        None
     }
 
-    /// Whether canonical constant `v` is read only by pass-through nodes (a
-    /// positive scalar folded into the output scale) or as int8 Clip bounds
-    /// (baked into the call): the kernels never read its bytes.
+    /// Whether constant `v` of the planned graph is read only by pass-through
+    /// nodes (a positive scalar folded into the output scale) or as int8
+    /// Clip bounds (baked into the call): the kernels never read its bytes.
     pub fn folded_constant(&self, v: ValueId) -> bool {
         let g = &self.qg.graph;
-        let mut readers = g
-            .order()
-            .iter()
-            .filter(|&&n| g.node(n).inputs.contains(&Some(v)))
-            .peekable();
-        readers.peek().is_some()
-            && readers.all(|&n| {
-                let node = g.node(n);
-                match self.qg.nodes.get(n) {
-                    // Mul/Div by a positive scalar folded into the output scale.
-                    Some(NodeQuant::Passthrough) => gapc_quant::ptq::positive_scalar_const(g, node)
-                        .is_some_and(|(slot, _)| {
-                            node.inputs
-                                .iter()
-                                .enumerate()
-                                .all(|(i, x)| *x != Some(v) || i != slot)
-                        }),
-                    // Clip bounds (inputs 1 and 2), not the clipped value.
-                    Some(NodeQuant::Clip { .. }) => node.input(0) != Some(v),
-                    _ => false,
+        let mut read = false;
+        for &n in self.planned.order() {
+            for (i, inp) in self.planned.node(n).inputs.iter().enumerate() {
+                if *inp != Some(v) {
+                    continue;
                 }
-            })
+                read = true;
+                if !self.is_canonical(n) || !g.is_live(n) {
+                    return false;
+                }
+                let folded = match self.qg.nodes.get(n) {
+                    // Mul/Div by a positive scalar folded into the output scale.
+                    Some(NodeQuant::Passthrough) => {
+                        gapc_quant::ptq::positive_scalar_const(g, g.node(n))
+                            .is_some_and(|(slot, _)| i != slot)
+                    }
+                    // Clip bounds (inputs 1 and 2), not the clipped value.
+                    Some(NodeQuant::Clip { .. }) => i != 0,
+                    _ => false,
+                };
+                if !folded {
+                    return false;
+                }
+            }
+        }
+        read
     }
 
     /// Storage of canonical value `v`.

@@ -657,6 +657,7 @@ fn translate(
         "gapc_lut_i8_args_t" => ("LutI8", "lut_i8", "y"),
         "gapc_cg_copy_args_t" => ("CopyNd", "copy_nd", "dst"),
         "gapc_remap_args_t" => ("Remap", "remap_nd", "dst"),
+        "gapc_concat_i8_args_t" => ("ConcatI8", "concat_i8", "out"),
         "gapc_layernorm_f16_args_t" => ("LayerNormF16", "layernorm_f16_kernel", "y"),
         "gapc_fc_f16_args_t" => ("FcF16Packed", "fc_f16_packed", "y"),
         "gapc_gather_args_t" => ("Gather", "gather_rows", "y"),
@@ -922,6 +923,27 @@ fn translate(
             for n in ["shape", "dst_strides", "src_strides"] {
                 fields.push(field(n, "u32s", val(n)?));
             }
+        }
+        "ConcatI8" => {
+            fields.push(slice("input", must(slot("in", false)?, "in")?));
+            ints(
+                &["pixels", "in_c", "out_c", "c_offset", "zp_in"],
+                &mut fields,
+            )?;
+            let mut sub = Vec::new();
+            for (n, c) in [
+                ("scale", "rq.scale"),
+                ("shift", "rq.shift"),
+                ("zero_point", "rq.zero_point"),
+                ("qmin", "rq.qmin"),
+                ("qmax", "rq.qmax"),
+            ] {
+                sub.push((n, val(c)?));
+            }
+            fields.push(FieldRs {
+                sub,
+                ..field("rq", "struct", "Requant")
+            });
         }
         "Remap" => {
             fields.push(slice("src", must(slot("src", false)?, "src")?));

@@ -77,8 +77,8 @@ pub fn build_blob(
             }
             // A constant in the type the buffer stores: the quantizer's form
             // when it converted it (int8 operands of int8 nodes), else the graph's.
-            (None, Some(num)) => match b.value.and_then(|v| num.constant(v)) {
-                Some(t) if t.dtype() == b.dtype => tensor_bytes(t, b.dtype),
+            (None, Some(num)) => match b.value.and_then(|v| num.constant_as(v, b.dtype)) {
+                Some(t) => tensor_bytes(t, b.dtype),
                 // Folded into a scale: no kernel reads these bytes.
                 _ if b.value.is_some_and(|v| num.folded_constant(v)) => {
                     Ok(vec![0u8; b.bytes as usize])

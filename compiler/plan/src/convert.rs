@@ -73,6 +73,15 @@ pub fn insert_conversions(g: &Graph, precs: &Precisions) -> Option<Converted> {
     }
     // What every consumer of each constant reads it as (its storage when unprescribed).
     let mut const_needs: BTreeMap<ValueId, BTreeSet<DType>> = BTreeMap::new();
+    // A constant graph output keeps its own storage (the reference's output).
+    for &v in &g.outputs {
+        if g.const_data(v).is_some() {
+            const_needs
+                .entry(v)
+                .or_default()
+                .insert(precs.storage(g, v));
+        }
+    }
     for &n in g.order() {
         for v in g.node(n).inputs.iter().flatten() {
             if g.const_data(*v).is_some() {

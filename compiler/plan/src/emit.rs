@@ -699,6 +699,11 @@ impl<'a> Emitter<'a> {
     ) -> Result<(), PlanError> {
         use gapc_target::Level;
         let node = self.g.node(m.node);
+        // Two transfer ids per streamed operand and one for residents.
+        let max_streams =
+            (self.t.dma.cluster.transfer_ids.min(L3_TRANSFER_IDS) as usize).saturating_sub(1) / 2;
+        let limited = model::limit_streams(m, max_streams);
+        let m = limited.as_ref().unwrap_or(m);
         let (tile, res, l1_min, l2_min, modeled) = self.choose(m, homes, b)?;
         let (nr, nw, nc) = counts(m, tile);
         let start = self.next_job();

@@ -645,6 +645,37 @@ pub fn build(
     }
 }
 
+/// A data move (a Concat) with more streamed operands than the DMA has transfer ids for
+/// (Inception/SPP/DenseNet blocks of 4+ branches): its smallest inputs are
+/// loaded whole instead (the emitter reads a whole input at the tile's
+/// origin). `None` when the model fits as it is.
+pub fn limit_streams(m: &LayerModel, max: usize) -> Option<LayerModel> {
+    let streamed = |m: &LayerModel| {
+        m.operands
+            .iter()
+            .filter(|o| matches!(o.slicing, Slicing::Stream { .. }))
+            .count()
+    };
+    if streamed(m) <= max || m.kind != KernelKind::ClusterDataMove {
+        return None;
+    }
+    let mut out = m.clone();
+    let mut inputs: Vec<usize> = (0..out.operands.len())
+        .filter(|&i| {
+            let o = &out.operands[i];
+            o.access == Access::Read && matches!(o.slicing, Slicing::Stream { .. })
+        })
+        .collect();
+    inputs.sort_by_key(|&i| (out.operands[i].bytes(), i));
+    for i in inputs {
+        if streamed(&out) <= max {
+            break;
+        }
+        out.operands[i].slicing = Slicing::Whole;
+    }
+    Some(out)
+}
+
 fn unreachable_dims() -> ([usize; 2], [usize; 2], [usize; 4], [usize; 2]) {
     ([1, 1], [1, 1], [0; 4], [1, 1])
 }
