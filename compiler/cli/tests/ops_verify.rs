@@ -44,6 +44,16 @@ const CASES: &[&str] = &[
     "transpose_nchw_to_nhwc",
     "expand_broadcast",
     "gemm_alpha_beta_scalar_c",
+    // Pad (int8 constant on the tensor's grid, reflect, negative crop),
+    // Slice (reversal, INT64 extremes), Concat (4 operands on 3 grids, a
+    // constant operand)
+    "pad_constant_value",
+    "pad_reflect",
+    "pad_negative_crop",
+    "slice_negative_step",
+    "slice_int64_max_end",
+    "concat_neg_axis",
+    "concat_axis0_with_init",
     // outputs that are views of inputs, inputs themselves, or constants
     "flatten_axis1",
     "reshape_minus1",
@@ -53,6 +63,8 @@ const CASES: &[&str] = &[
     "dropout_op13_plain",
     "graph_output_is_input_passthrough",
     "shape_plain",
+    "constant_value_float",
+    "constant_value_tensor",
     "dim_param_named_batch",
 ];
 
