@@ -212,13 +212,17 @@ pub fn remap_nd(a: &Remap<'_>, dst: &mut [u8], split: Split) -> Result<(), Error
         let mut dof = 0usize;
         let mut so = 0i64;
         let mut fill = false;
-        for d in 0..rank {
-            let (j, ds) = (idx[d], a.dst_strides[d]);
+        let axes = idx
+            .iter()
+            .zip(a.dst_strides)
+            .zip(a.first.iter().zip(a.step))
+            .zip(a.extent.iter().zip(a.origin).zip(a.src_strides));
+        for (((&j, &ds), (&first, &step)), ((&n, &org), &ss)) in axes {
             dof += j as usize * ds as usize;
-            let i = i64::from(a.first[d]) + i64::from(j) * i64::from(a.step[d]);
-            match border_index(i, i64::from(a.extent[d]), a.border) {
+            let i = i64::from(first) + i64::from(j) * i64::from(step);
+            match border_index(i, i64::from(n), a.border) {
                 None => fill = true,
-                Some(i) => so += (i - i64::from(a.origin[d])) * i64::from(a.src_strides[d]),
+                Some(i) => so += (i - i64::from(org)) * i64::from(ss),
             }
         }
         let o = dst.get_mut(dof..dof + elem).ok_or(outside)?;
