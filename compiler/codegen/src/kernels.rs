@@ -213,9 +213,10 @@ pub struct KernelCall {
     /// Images of a batched tile: the call runs once per image (`bptr`
     /// fields advance), 1 for unbatched calls.
     pub batch: u64,
-    /// `call == "copies"`: several calls of `entry` in order (one per input
-    /// of a concat: `gapc_cg_copy_nd`, or `gapc_concat_i8` when int8 inputs
-    /// are rescaled), each with its own fields.
+    /// `call == "copies"`: several calls of `entry` in order, each with its
+    /// own fields: one per input of a concat (`gapc_cg_copy_nd`, or
+    /// `gapc_concat_i8` when int8 inputs are rescaled), one per leading
+    /// index of a gather along a later axis (`gapc_gather_rows`).
     pub copies: Vec<Vec<Field>>,
 }
 
@@ -1292,34 +1293,51 @@ fn gather(
         .ok_or("dynamic shape")?;
     let rank = full.len() as i64;
     let ax = (if *axis < 0 { axis + rank } else { *axis }) as usize;
-    // Rows = the gathered axis; everything before it must be 1, the
-    // row is the (contiguous) rest of the tile.
+    // Rows = the gathered axis; the dims before it lead (one row gather
+    // per leading index), the row is the (contiguous) rest of the tile.
     let lead: u64 = t.shape.get(..ax).map_or(0, |d| d.iter().product());
     let n_rows = *t.shape.get(ax).ok_or("gather axis beyond the table")?;
     let row_len: u64 = t.shape.get(ax + 1..).map_or(0, |d| d.iter().product());
     let elem = t.dtype.size_bytes() as u64;
-    if lead != 1 || n_rows != full[ax] as u64 || !contiguous(t.shape, t.strides, elem) {
+    if n_rows != full[ax] as u64 || !contiguous(t.shape, t.strides, elem) {
         return Err("the table tile does not hold every row contiguously".into());
     }
     let n_idx: u64 = ix.shape.iter().product();
     if ix.dtype != DType::I32 || !contiguous(ix.shape, ix.strides, 4) {
         return Err("indices are not contiguous int32".into());
     }
-    if y.shape.iter().product::<u64>() != n_idx * row_len || !contiguous(y.shape, y.strides, elem) {
-        return Err("output tile is not the gathered rows".into());
+    // A gather along a later axis is one row gather per leading index
+    // (`y[l] = table[l][idx]`), over the same leading range of both tiles.
+    if y.shape.iter().product::<u64>() != lead * n_idx * row_len
+        || !contiguous(y.shape, y.strides, elem)
+    {
+        return Err("output tile is not the gathered rows of the table tile".into());
     }
-    c.call = "fork";
+    let call = |l: u64| {
+        vec![
+            ptr(
+                "table",
+                "const void",
+                t.level,
+                t.offset + l * n_rows * row_len * elem,
+            ),
+            ptr("idx", "const int32_t", ix.level, ix.offset),
+            ptr("y", "void", y.level, y.offset + l * n_idx * row_len * elem),
+            int("n_idx", n_idx),
+            int("n_rows", n_rows),
+            int("row_len", row_len),
+            int("elem_bytes", elem),
+        ]
+    };
     c.args_type = "gapc_gather_args_t";
     c.entry = "gapc_gather_rows";
-    c.fields = vec![
-        ptr("table", "const void", t.level, t.offset),
-        ptr("idx", "const int32_t", ix.level, ix.offset),
-        ptr("y", "void", y.level, y.offset),
-        int("n_idx", n_idx),
-        int("n_rows", n_rows),
-        int("row_len", row_len),
-        int("elem_bytes", elem),
-    ];
+    if lead == 1 {
+        c.call = "fork";
+        c.fields = call(0);
+    } else {
+        c.call = "copies";
+        c.copies = (0..lead).map(call).collect();
+    }
     Ok(())
 }
 
