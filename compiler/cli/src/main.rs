@@ -448,6 +448,11 @@ fn cmd_compile(a: CompileArgs) -> Result<ExitCode> {
         // A kernel the runtime lacks is emitted as a stub that aborts naming
         // the job; --verify then fails on it, plain compiles say so below.
         eo.unknown_weights = gapc_codegen::UnknownWeights::Error;
+        // main_gap9.c prints the simulator's latency next to the measured one.
+        eo.modeled = Some(gapc_codegen::Modeled {
+            cycles: report.total_cycles,
+            frequency_hz: report.frequency_hz,
+        });
         if a.emit.c() {
             code = gapc_codegen::emit_c(program, &planned.graph, Some(&qg), &eo)
                 .context("code generation (C) failed")?;

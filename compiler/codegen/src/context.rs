@@ -13,7 +13,7 @@ use gapc_program::{
     level_name, Direction, DmaEngine, EntityRef, Job, Level, Program, L3_TRANSFER_IDS,
 };
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Largest operand rank the generic copy kernel (`gapc_cg_copy_nd`) takes.
 pub const MAX_OPERAND_RANK: usize = 6;
@@ -51,7 +51,29 @@ pub struct Context {
     /// L3 bytes the host PMSIS must provide (`GAPC_L3_SIZE`): the program's
     /// L3 extent plus the init margin, at least the runtime's 8 MB default.
     pub host_l3_size: u64,
+    pub app: AppCtx,
 }
+
+/// What the GAP9 application (`main_gap9.c`) needs beyond the API.
+#[derive(Serialize)]
+pub struct AppCtx {
+    /// Modeled cycles of one run, from `modeled_source` ("simulator": the
+    /// `gapc_sim` latency; "planner": the Program's sum of layer estimates).
+    pub modeled_cycles: u64,
+    pub modeled_source: &'static str,
+    /// The simulator's cluster clock in Hz (0 when not known).
+    pub modeled_hz: u64,
+    /// Distinct argument struct types of the kernel calls `<net>_run` makes
+    /// on the cluster controller's stack (they size that stack).
+    pub arg_types: Vec<&'static str>,
+    /// Default worker stack: 1024 B, 2048 B when a kernel with a large frame
+    /// runs (PatchCorr 560 B, BundleAdjust 656 B + callees under rv32 -O2
+    /// `-fstack-usage`; the other runtime-c kernels stay under 100 B).
+    pub slave_stack_bytes: u64,
+}
+
+/// Fork entries whose frames need the larger worker stack.
+const LARGE_FRAME_ENTRIES: &[&str] = &["gapc_patchcorr_f16", "gapc_bundle_adjust_f32"];
 
 #[derive(Serialize)]
 pub struct LevelCtx {
@@ -337,6 +359,8 @@ pub fn build(
     let mut requant_tables: Vec<RequantTable> = Vec::new();
     let mut l3_last_write: BTreeMap<u32, bool> = BTreeMap::new();
     let mut missing: BTreeMap<String, &'static str> = BTreeMap::new();
+    let mut arg_types: BTreeSet<&'static str> = BTreeSet::new();
+    let mut large_frames = false;
     let mut max_channels = 1;
     let mut uses_l3 = false;
     let mut uses_cluster_dma = false;
@@ -495,6 +519,10 @@ pub fn build(
                 if call.call == "missing" {
                     missing.insert(call.missing_fn.clone(), k.kernel.name());
                 }
+                if !call.args_type.is_empty() && call.call != "missing" {
+                    arg_types.insert(call.args_type);
+                }
+                large_frames |= LARGE_FRAME_ENTRIES.contains(&call.entry);
                 hoist_tables(&mut call, &mut requant_tables);
                 max_channels = max_channels.max(call.channels);
                 j.kernel = Some(call);
@@ -574,6 +602,17 @@ pub fn build(
         l3_ids: L3_TRANSFER_IDS,
         uses_l3,
         host_l3_size,
+        app: AppCtx {
+            modeled_cycles: opts.modeled.map_or(p.modeled_cycles, |m| m.cycles),
+            modeled_source: if opts.modeled.is_some() {
+                "simulator"
+            } else {
+                "planner"
+            },
+            modeled_hz: opts.modeled.map_or(0, |m| m.frequency_hz),
+            arg_types: arg_types.into_iter().collect(),
+            slave_stack_bytes: if large_frames { 2048 } else { 1024 },
+        },
     })
 }
 

@@ -64,6 +64,16 @@ pub struct EmitOptions {
     /// Read templates from this directory instead of the embedded ones
     /// (files named like `templates/c/*.tera`; missing files fall back).
     pub template_dir: Option<PathBuf>,
+    /// The simulator's latency of one run, printed by `main_gap9.c` next to
+    /// the measured cycles (without it: the Program's sum of layer estimates).
+    pub modeled: Option<Modeled>,
+}
+
+/// A modeled run: cycles at the cluster clock `frequency_hz` (`gapc_sim`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Modeled {
+    pub cycles: u64,
+    pub frequency_hz: u64,
 }
 
 impl EmitOptions {
@@ -73,6 +83,7 @@ impl EmitOptions {
             weights,
             unknown_weights: UnknownWeights::Error,
             template_dir: None,
+            modeled: None,
         }
     }
 }

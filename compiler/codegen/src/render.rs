@@ -48,6 +48,10 @@ const EMBEDDED: &[(&str, &str)] = &[
         include_str!("../../../templates/c/Makefile.host.tera"),
     ),
     (
+        "main_gap9.c.tera",
+        include_str!("../../../templates/c/main_gap9.c.tera"),
+    ),
+    (
         "Makefile.gapsdk.tera",
         include_str!("../../../templates/c/Makefile.gapsdk.tera"),
     ),
@@ -64,6 +68,7 @@ pub const OUTPUTS: &[(&str, &str)] = &[
     ("weights.c", "weights.c.tera"),
     ("main_host.c", "main_host.c.tera"),
     ("Makefile.host", "Makefile.host.tera"),
+    ("main_gap9.c", "main_gap9.c.tera"),
     ("Makefile.gapsdk", "Makefile.gapsdk.tera"),
     ("Makefile.riscv", "Makefile.riscv.tera"),
 ];

@@ -1,0 +1,51 @@
+/*
+ * Declaration-only stand-in for the GAP SDK's <bsp/fs.h> (see ../README.md),
+ * following gap_sdk rtos/pmsis/bsp/include/bsp/fs.h: mount, open, blocking
+ * read, close (pi_fs_file_t's public `size` field included).
+ */
+#ifndef GAPC_DECLS_BSP_FS_H
+#define GAPC_DECLS_BSP_FS_H
+
+#include <stdbool.h>
+
+#include "pmsis.h"
+
+typedef struct __pi_fs_api_t pi_fs_api_t;
+
+typedef enum {
+    PI_FS_READ_ONLY = 0,
+    PI_FS_HOST = 1,
+    PI_FS_LFS = 2
+} pi_fs_type_e;
+
+typedef enum {
+    PI_FS_FLAGS_READ = 0,
+    PI_FS_FLAGS_WRITE = 1,
+    PI_FS_FLAGS_APPEND = 2
+} pi_fs_flags_e;
+
+struct pi_fs_conf {
+    pi_fs_type_e type;
+    struct pi_device *flash;
+    char *partition_name;
+    bool auto_format;
+    pi_fs_api_t *api;
+};
+
+typedef struct pi_fs_file_s {
+    struct pi_device *fs;
+    pi_fs_api_t *api;
+    void *data;
+    unsigned int size;
+    void *fs_data;
+} pi_fs_file_t;
+
+void pi_fs_conf_init(struct pi_fs_conf *conf);
+int32_t pi_fs_mount(struct pi_device *device);
+void pi_fs_unmount(struct pi_device *device);
+pi_fs_file_t *pi_fs_open(struct pi_device *device, const char *file, int flags);
+void pi_fs_close(pi_fs_file_t *file);
+int32_t pi_fs_read(pi_fs_file_t *file, void *buffer, uint32_t size);
+int32_t pi_fs_seek(pi_fs_file_t *file, unsigned int offset);
+
+#endif /* GAPC_DECLS_BSP_FS_H */
