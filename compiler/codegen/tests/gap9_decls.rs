@@ -133,7 +133,6 @@ struct Checked {
 /// forked entry twice over plus 256 B of callees on a worker, and net_run
 /// (with the NE16 driver it calls) in the controller's extra 1024 B.
 fn check_stacks(name: &str, c: &Checked) {
-    assert!(!c.entries.is_empty(), "{name}: no fork found");
     for e in &c.entries {
         let f = *c
             .frames
@@ -275,6 +274,7 @@ fn conv_gap9_sources_compile_against_the_pmsis_declarations() {
     for mode in [WeightsMode::CArrays, WeightsMode::Binary] {
         for extra in [&[][..], &["-DGAPC_APP_INPUTS_FROM_FS"][..]] {
             let c = check("conv", &p, &g, mode, extra);
+            assert!(!c.entries.is_empty(), "conv: no fork found");
             check_stacks("conv", &c);
         }
     }
@@ -331,4 +331,17 @@ fn gap9_application_snapshot() {
     insta::assert_snapshot!("conv_makefile_gapsdk", file(&files, "Makefile.gapsdk"));
     let again = emit_c(&p, &g, None, &opts("conv", WeightsMode::Binary)).unwrap();
     assert_eq!(files, again);
+}
+
+#[test]
+fn one_op_programs_without_weights_compile_against_the_pmsis_declarations() {
+    // No weights (a zero-byte weights.bin: the streaming loop must still
+    // build warning-free) and fp16 kernels.
+    for case in ["relu", "sigmoid", "softmax_op13_default"] {
+        let (g, p) = plan_model(&format!("models/ops/cases/{case}/model.onnx"), &[]);
+        for mode in [WeightsMode::CArrays, WeightsMode::Binary] {
+            let c = check(case, &p, &g, mode, &[]);
+            check_stacks(case, &c);
+        }
+    }
 }
