@@ -2,7 +2,9 @@
 //! `_chunk` / `_end`, weights.bin streamed from flash) gives the same network
 //! as the one-piece `<net>_init`: main_host loads the quantized weights in
 //! pieces of 1, 7 and 4096 bytes (GAPC_WEIGHTS_CHUNK) and must produce the
-//! same output bytes. Needs gcc and make (fails, not skips, without them).
+//! same output bytes; so must main_gap9.c's I/O path (`<net>_io_place` +
+//! `<net>_run_in_place`, GAPC_RUN_IN_PLACE). Needs gcc and make (fails, not
+//! skips, without them).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -15,7 +17,7 @@ fn repo() -> PathBuf {
 /// returns success, the concatenated output files and stderr.
 fn run_main_host(
     dir: &Path,
-    chunk: Option<&str>,
+    env: &[(&str, &str)],
     input: &Path,
     outputs: usize,
 ) -> (bool, Vec<u8>, String) {
@@ -27,9 +29,7 @@ fn run_main_host(
     }
     let mut cmd = Command::new(dir.join("main_host"));
     cmd.arg(dir.join("weights.bin")).arg(input).args(&outs);
-    if let Some(c) = chunk {
-        cmd.env("GAPC_WEIGHTS_CHUNK", c);
-    }
+    cmd.envs(env.iter().copied());
     let r = cmd.output().unwrap();
     let stderr = String::from_utf8_lossy(&r.stderr).into_owned();
     let mut bytes = Vec::new();
@@ -110,11 +110,12 @@ fn weights_loaded_in_pieces_give_the_same_outputs() {
                 .collect::<Vec<u8>>(),
         )
         .unwrap();
-        let (ok, whole, err) = run_main_host(&c, None, &input, outs.len());
+        let (ok, whole, err) = run_main_host(&c, &[], &input, outs.len());
         assert!(ok, "{model}: main_host failed: {err}");
         assert_eq!(whole.len(), outs.iter().sum::<usize>());
         for chunk in *chunks {
-            let (ok, pieces, err) = run_main_host(&c, Some(chunk), &input, outs.len());
+            let (ok, pieces, err) =
+                run_main_host(&c, &[("GAPC_WEIGHTS_CHUNK", chunk)], &input, outs.len());
             assert!(
                 ok,
                 "{model}: GAPC_WEIGHTS_CHUNK={chunk}: main_host failed: {err}"
@@ -124,7 +125,19 @@ fn weights_loaded_in_pieces_give_the_same_outputs() {
                 "{model}: chunks of {chunk} B give other outputs"
             );
         }
-        let (ok, _, err) = run_main_host(&c, Some("0"), &input, outs.len());
+        // main_gap9.c's I/O path: the network's own buffers (L3 for DEVO).
+        let (ok, in_place, err) = run_main_host(
+            &c,
+            &[("GAPC_WEIGHTS_CHUNK", "4096"), ("GAPC_RUN_IN_PLACE", "1")],
+            &input,
+            outs.len(),
+        );
+        assert!(ok, "{model}: GAPC_RUN_IN_PLACE: main_host failed: {err}");
+        assert!(
+            in_place == whole,
+            "{model}: run_in_place gives other outputs"
+        );
+        let (ok, _, err) = run_main_host(&c, &[("GAPC_WEIGHTS_CHUNK", "0")], &input, outs.len());
         assert!(!ok && err.contains("GAPC_WEIGHTS_CHUNK"), "{err}");
     }
 }
