@@ -83,7 +83,6 @@ fn gapsdk_sources(makefile: &str) -> Vec<String> {
     for line in makefile.lines() {
         let line = line.trim();
         let rest = if let Some(r) = line.strip_prefix("APP_SRCS +=") {
-            in_srcs = true;
             r
         } else if in_srcs {
             line
