@@ -30,6 +30,60 @@ typedef enum { GAPC_S8 = 0, GAPC_U8 = 1 } gapc_i8type_t;
 /* Rows [*start, *end) of `rows` this core computes. */
 void gapc_core_split(uint32_t rows, uint32_t *start, uint32_t *end);
 
+/* Broadcast index walk shared by the broadcasting binary kernels: an output
+ * index space of `rank` dims of `shape`, two operands read at
+ * sum(index[d] * strides[d]) (element strides, 0 along a broadcast dim).
+ * gapc_bcast_start positions the walk at flat output index i0;
+ * gapc_bcast_step advances it by one (the innermost dim first, carrying
+ * outwards, as an odometer). */
+#define GAPC_EW_MAX_RANK 6
+typedef struct {
+    uint32_t rank;
+    uint32_t shape[GAPC_EW_MAX_RANK];
+    uint32_t a_strides[GAPC_EW_MAX_RANK];
+    uint32_t b_strides[GAPC_EW_MAX_RANK];
+} gapc_bcast_t;
+typedef struct {
+    uint32_t idx[GAPC_EW_MAX_RANK];
+    size_t ao, bo;
+} gapc_bcast_walk_t;
+/* Output elements of a broadcast (0 for a rank outside 1..GAPC_EW_MAX_RANK). */
+static inline uint32_t gapc_bcast_elems(const gapc_bcast_t *g)
+{
+    if (g->rank == 0 || g->rank > GAPC_EW_MAX_RANK) {
+        return 0;
+    }
+    uint32_t n = 1;
+    for (uint32_t d = 0; d < g->rank; d++) {
+        n *= g->shape[d];
+    }
+    return n;
+}
+static inline void gapc_bcast_start(const gapc_bcast_t *g, uint32_t i0, gapc_bcast_walk_t *w)
+{
+    w->ao = 0;
+    w->bo = 0;
+    for (uint32_t d = g->rank; d-- > 0;) {
+        w->idx[d] = i0 % g->shape[d];
+        i0 /= g->shape[d];
+        w->ao += (size_t)w->idx[d] * g->a_strides[d];
+        w->bo += (size_t)w->idx[d] * g->b_strides[d];
+    }
+}
+static inline void gapc_bcast_step(const gapc_bcast_t *g, gapc_bcast_walk_t *w)
+{
+    for (uint32_t d = g->rank; d-- > 0;) {
+        w->ao += g->a_strides[d];
+        w->bo += g->b_strides[d];
+        if (++w->idx[d] < g->shape[d]) {
+            return;
+        }
+        w->ao -= (size_t)g->shape[d] * g->a_strides[d];
+        w->bo -= (size_t)g->shape[d] * g->b_strides[d];
+        w->idx[d] = 0;
+    }
+}
+
 /* ------------------------------------------------------ cluster int8 ---- */
 
 typedef struct {
@@ -86,6 +140,16 @@ typedef struct {
 } gapc_add_i8_args_t;
 /* Residual add with two scales (gapc_add_i8); splits elements. */
 void gapc_add_i8_kernel(void *args);
+
+/* The same add with numpy broadcasting: out is contiguous [bc.shape], a and
+ * b are read through the walk of bc (gapc_bcast_t). Splits output elements. */
+typedef struct {
+    const int8_t *a, *b;
+    int8_t *out;
+    gapc_bcast_t bc;
+    gapc_add_params_t p;
+} gapc_add_i8_bcast_args_t;
+void gapc_add_i8_bcast_kernel(void *args);
 
 typedef struct {
     const int8_t *in; /* [pixels][in_c] */
@@ -327,7 +391,9 @@ void gapc_scatter_elements_f16(void *args);
 typedef enum {
     GAPC_EW_ADD = 0, GAPC_EW_SUB, GAPC_EW_MUL, GAPC_EW_DIV, /* binary */
     GAPC_EW_EXP, GAPC_EW_SIGMOID, GAPC_EW_TANH, GAPC_EW_RSQRT, GAPC_EW_RECIP, /* unary */
-    GAPC_EW_RELU /* x > 0 ? x : +0 (NaN -> +0), exact */
+    GAPC_EW_RELU, /* x > 0 ? x : +0 (NaN -> +0), exact */
+    GAPC_EW_SQRT, /* x == 0 ? x : x * rsqrt_f32(x), rounded once (Sqrt, Pow(x, 0.5)) */
+    GAPC_EW_SQUARE /* x * x, rounded once (Pow(x, 2)) */
 } gapc_ew_op_t;
 typedef enum { GAPC_FT_F16 = 0, GAPC_FT_BF16 = 1 } gapc_ftype_t;
 /* y[i] = op(a[i], b[i]) or op(a[i]); b broadcasts when b_len divides n
@@ -341,6 +407,21 @@ typedef struct {
     gapc_ftype_t type;
 } gapc_elementwise_args_t;
 void gapc_elementwise_f16(void *args);
+
+/* Binary elementwise with numpy broadcasting over up to GAPC_EW_MAX_RANK
+ * dims: y is contiguous [bc.shape], a and b are read through the walk of bc
+ * (gapc_bcast_t), so either operand may broadcast along any dims. Same per-element arithmetic as
+ * gapc_elementwise_f16 (binary ops only). Splits output elements; each
+ * core walks its range with an odometer. y must not overlap a broadcast
+ * operand (it may alias a operand whose strides are y's own). */
+typedef struct {
+    const uint16_t *a, *b;
+    uint16_t *y;
+    gapc_bcast_t bc;
+    gapc_ew_op_t op;
+    gapc_ftype_t type;
+} gapc_elementwise_bcast_args_t;
+void gapc_elementwise_bcast_f16(void *args);
 
 /* Conversions (split elements). */
 typedef enum {

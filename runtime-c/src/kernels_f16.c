@@ -143,6 +143,13 @@ void gapc_scatter_elements_f16(void *args)
     }
 }
 
+/* sqrt as x * rsqrt(x) in f32 (the reference's definition): +-0 stays, a
+ * negative x gives rsqrt's NaN. */
+static float ew_sqrt(float x)
+{
+    return x == 0.0f ? x : x * gapc_rsqrt_f32(x);
+}
+
 static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
 {
     switch (op) {
@@ -156,6 +163,11 @@ static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_RSQRT: return gapc_rsqrt_f16(x);
     case GAPC_EW_RECIP: return gapc_recip_f16(x);
     case GAPC_EW_RELU: return gapc_f16_to_f32(x) > 0.0f ? x : 0;
+    case GAPC_EW_SQRT: return gapc_f16_from_f32(ew_sqrt(gapc_f16_to_f32(x)));
+    case GAPC_EW_SQUARE: {
+        float f = gapc_f16_to_f32(x);
+        return gapc_f16_from_f32(f * f);
+    }
     }
     return GAPC_F16_CANONICAL_NAN;
 }
@@ -173,6 +185,11 @@ static uint16_t ew_bf16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_RSQRT: return gapc_rsqrt_bf16(x);
     case GAPC_EW_RECIP: return gapc_recip_bf16(x);
     case GAPC_EW_RELU: return gapc_bf16_to_f32(x) > 0.0f ? x : 0;
+    case GAPC_EW_SQRT: return gapc_bf16_from_f32(ew_sqrt(gapc_bf16_to_f32(x)));
+    case GAPC_EW_SQUARE: {
+        float f = gapc_bf16_to_f32(x);
+        return gapc_bf16_from_f32(f * f);
+    }
     }
     return GAPC_BF16_CANONICAL_NAN;
 }
@@ -186,6 +203,26 @@ void gapc_elementwise_f16(void *args)
     for (uint32_t i = i0; i < i1; i++) {
         uint16_t b = binary ? a->b[a->b_len ? i % a->b_len : i] : 0;
         a->y[i] = a->type == GAPC_FT_BF16 ? ew_bf16(a->op, a->a[i], b) : ew_f16(a->op, a->a[i], b);
+    }
+}
+
+void gapc_elementwise_bcast_f16(void *args)
+{
+    const gapc_elementwise_bcast_args_t *a = (const gapc_elementwise_bcast_args_t *)args;
+    if (a->op > GAPC_EW_DIV) {
+        return;
+    }
+    uint32_t i0, i1;
+    gapc_core_split(gapc_bcast_elems(&a->bc), &i0, &i1);
+    if (i0 >= i1) {
+        return;
+    }
+    gapc_bcast_walk_t w;
+    gapc_bcast_start(&a->bc, i0, &w);
+    for (uint32_t i = i0; i < i1; i++) {
+        uint16_t x = a->a[w.ao], b = a->b[w.bo];
+        a->y[i] = a->type == GAPC_FT_BF16 ? ew_bf16(a->op, x, b) : ew_f16(a->op, x, b);
+        gapc_bcast_step(&a->bc, &w);
     }
 }
 

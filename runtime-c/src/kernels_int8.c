@@ -138,6 +138,22 @@ void gapc_add_i8_kernel(void *args)
     }
 }
 
+void gapc_add_i8_bcast_kernel(void *args)
+{
+    const gapc_add_i8_bcast_args_t *a = (const gapc_add_i8_bcast_args_t *)args;
+    uint32_t i0, i1;
+    gapc_core_split(gapc_bcast_elems(&a->bc), &i0, &i1);
+    if (i0 >= i1) {
+        return;
+    }
+    gapc_bcast_walk_t w;
+    gapc_bcast_start(&a->bc, i0, &w);
+    for (uint32_t i = i0; i < i1; i++) {
+        a->out[i] = gapc_add_i8(a->a[w.ao], a->b[w.bo], &a->p);
+        gapc_bcast_step(&a->bc, &w);
+    }
+}
+
 void gapc_relu_i8(void *args)
 {
     const gapc_relu_i8_args_t *a = (const gapc_relu_i8_args_t *)args;

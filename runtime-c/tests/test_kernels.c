@@ -135,6 +135,18 @@ TEST(residual_add_with_two_scales)
     args.p.qmin = -1; /* ReLU at the output zero point */
     pi_cl_team_fork(8, gapc_add_i8_kernel, &args);
     CHECK_EQ_INT(y[1], -1);
+
+    /* Broadcast: a [2,1,3] + b [2,1] -> [2,2,3], each element as gapc_add_i8. */
+    int8_t ba[6] = {10, -20, 100, 1, 2, 3}, bb[2] = {5, -7}, by[12];
+    gapc_add_i8_bcast_args_t bc = {ba, bb, by, {3, {2, 2, 3}, {3, 0, 1}, {0, 1, 0}}, args.p};
+    for (int cores = 1; cores <= 8; cores += 7) {
+        for (int i = 0; i < 12; i++) by[i] = 0x55;
+        pi_cl_team_fork(cores, gapc_add_i8_bcast_kernel, &bc);
+        for (int i = 0; i < 2; i++)
+            for (int j = 0; j < 2; j++)
+                for (int k = 0; k < 3; k++)
+                    CHECK_EQ_INT(by[(i * 2 + j) * 3 + k], gapc_add_i8(ba[i * 3 + k], bb[j], &args.p));
+    }
 }
 
 TEST(concat_requant_into_channel_slice)
@@ -398,6 +410,37 @@ TEST(gather_and_scatter_rows)
     CHECK_EQ_INT(mx[1], h(1));
 }
 
+/* Broadcast binary: [2,1,4] + [3,1] -> [2,3,4] and a rank-0 left operand,
+ * against the index arithmetic written out, on 1, 3 and 8 cores. */
+TEST(elementwise_broadcast)
+{
+    gapc_f16_t a[8], b[3], y[24];
+    for (int i = 0; i < 8; i++) a[i] = h((float)i);
+    for (int i = 0; i < 3; i++) b[i] = h(0.25f * (float)(i + 1));
+    gapc_elementwise_bcast_args_t e = {a, b, y, {3, {2, 3, 4}, {4, 0, 1}, {0, 1, 0}}, GAPC_EW_SUB, GAPC_FT_F16};
+    int cores[3] = {1, 3, 8};
+    for (int c = 0; c < 3; c++) {
+        for (int i = 0; i < 24; i++) y[i] = 0xFFFF;
+        pi_cl_team_fork(cores[c], gapc_elementwise_bcast_f16, &e);
+        for (int i = 0; i < 2; i++)
+            for (int j = 0; j < 3; j++)
+                for (int k = 0; k < 4; k++)
+                    CHECK_EQ_INT(y[(i * 3 + j) * 4 + k], gapc_sub_f16(a[i * 4 + k], b[j]));
+    }
+    gapc_f16_t s = h(10);
+    gapc_elementwise_bcast_args_t l = {&s, a, y, {2, {2, 4}, {0, 0}, {4, 1}}, GAPC_EW_DIV, GAPC_FT_F16};
+    pi_cl_team_fork(8, gapc_elementwise_bcast_f16, &l);
+    for (int i = 0; i < 8; i++) CHECK_EQ_INT(y[i], gapc_div_f16(s, a[i]));
+    /* A unary op or a bad rank does nothing. */
+    y[0] = 0x1234;
+    l.op = GAPC_EW_EXP;
+    pi_cl_team_fork(8, gapc_elementwise_bcast_f16, &l);
+    l.op = GAPC_EW_ADD;
+    l.bc.rank = GAPC_EW_MAX_RANK + 1;
+    pi_cl_team_fork(8, gapc_elementwise_bcast_f16, &l);
+    CHECK_EQ_INT(y[0], 0x1234);
+}
+
 TEST(elementwise_and_conversions)
 {
     gapc_f16_t a[4] = {h(1), h(2), h(0), h(-3)}, b[2] = {h(2), h(0.5f)}, y[4];
@@ -426,6 +469,19 @@ TEST(elementwise_and_conversions)
     pi_cl_team_fork(2, gapc_elementwise_f16, &eb);
     CHECK_EQ_INT(by[0], 0x4000);
     CHECK_EQ_INT(by[1], 0x4080);
+
+    /* Sqrt = x * rsqrt(x) rounded once, 0 stays 0; square = x * x. */
+    gapc_f16_t sq[4] = {h(4), h(0), h(2), h(-3)};
+    gapc_elementwise_args_t es = {sq, NULL, y, 4, 0, GAPC_EW_SQRT, GAPC_FT_F16};
+    pi_cl_team_fork(8, gapc_elementwise_f16, &es);
+    CHECK_EQ_INT(y[0], h(2));
+    CHECK_EQ_INT(y[1], 0);
+    CHECK_EQ_INT(y[2], gapc_f16_from_f32(2.0f * gapc_rsqrt_f32(2.0f)));
+    CHECK((y[3] & 0x7C00) == 0x7C00 && (y[3] & 0x03FF) != 0); /* sqrt(-3) is NaN */
+    es.op = GAPC_EW_SQUARE;
+    pi_cl_team_fork(3, gapc_elementwise_f16, &es);
+    CHECK_EQ_INT(y[0], h(16));
+    CHECK_EQ_INT(y[3], h(9));
 
     int8_t q[3] = {-3, 127, -128};
     gapc_f16_t f[3];
@@ -617,6 +673,7 @@ int main(void)
     RUN(gather_and_scatter_rows);
     RUN(patchcorr_hand_and_direct);
     RUN(bundle_adjust_runs_on_core0);
+    RUN(elementwise_broadcast);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

@@ -3,14 +3,15 @@
 //! arithmetic is [`crate::numerics`]'; kernels only walk rows and split them.
 //! Tensors are bytes holding 16-bit values little endian.
 
+use crate::bcast::Bcast;
 use crate::check;
 use crate::error::Error;
 use crate::le::Le;
 use crate::numerics::{
-    add_bf16, add_f16, div_bf16, div_f16, exp_bf16, exp_f16, f16_from_f32, f16_to_f32,
-    layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16, recip_bf16, recip_f16,
-    rsqrt_bf16, rsqrt_f16, sigmoid_bf16, sigmoid_f16, softmax_apply, softmax_stats, sub_bf16,
-    sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
+    add_bf16, add_f16, bf16_from_f32, bf16_to_f32, div_bf16, div_f16, exp_bf16, exp_f16,
+    f16_from_f32, f16_to_f32, layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16,
+    recip_bf16, recip_f16, rsqrt_bf16, rsqrt_f16, rsqrt_f32, sigmoid_bf16, sigmoid_f16,
+    softmax_apply, softmax_stats, sub_bf16, sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
 };
 use crate::split::Split;
 
@@ -310,6 +311,19 @@ pub enum EwOp {
     Tanh,
     Rsqrt,
     Recip,
+    /// `x == 0 ? x : x·rsqrt_f32(x)` in f32, rounded once (Sqrt, `Pow(x, 0.5)`).
+    Sqrt,
+    /// `x·x` in f32, rounded once (`Pow(x, 2)`).
+    Square,
+}
+
+/// runtime-c `ew_sqrt`: sqrt as `x·rsqrt(x)` (±0 stays, negative x is NaN).
+fn sqrt_f32(x: f32) -> f32 {
+    if x == 0.0 {
+        x
+    } else {
+        x * rsqrt_f32(x)
+    }
 }
 
 impl EwOp {
@@ -329,6 +343,11 @@ impl EwOp {
             EwOp::Tanh => tanh_f16(a),
             EwOp::Rsqrt => rsqrt_f16(a),
             EwOp::Recip => recip_f16(a),
+            EwOp::Sqrt => f16_from_f32(sqrt_f32(f16_to_f32(a))),
+            EwOp::Square => {
+                let f = f16_to_f32(a);
+                f16_from_f32(f * f)
+            }
         }
     }
 
@@ -344,6 +363,11 @@ impl EwOp {
             EwOp::Tanh => tanh_bf16(a),
             EwOp::Rsqrt => rsqrt_bf16(a),
             EwOp::Recip => recip_bf16(a),
+            EwOp::Sqrt => bf16_from_f32(sqrt_f32(bf16_to_f32(a))),
+            EwOp::Square => {
+                let f = bf16_to_f32(a);
+                bf16_from_f32(f * f)
+            }
         }
     }
 }
@@ -402,6 +426,52 @@ pub fn elementwise_f16(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Resul
             FloatType::Bf16 => a.op.apply_bf16(Bf16(x), Bf16(bv)).0,
         };
         put16(y, i, v);
+    }
+    Ok(())
+}
+
+/// A binary op with numpy broadcasting (runtime-c
+/// `gapc_elementwise_bcast_args_t`): `y` is contiguous `[shape]`, `a` and
+/// `b` are read through the walk of [`Bcast`].
+#[derive(Debug, Clone, Copy)]
+pub struct ElementwiseBcast<'a> {
+    pub a: Input<'a>,
+    pub b: &'a [u8],
+    pub shape: &'a [u32],
+    pub a_strides: &'a [u32],
+    pub b_strides: &'a [u32],
+    pub op: EwOp,
+    pub ty: FloatType,
+}
+
+/// Broadcast binary op into `y`; splits output elements.
+pub fn elementwise_bcast_f16(
+    a: &ElementwiseBcast<'_>,
+    y: &mut [u8],
+    split: Split,
+) -> Result<(), Error> {
+    const K: &str = "elementwise_bcast_f16";
+    if !a.op.is_binary() {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "a unary op on the broadcast kernel",
+        });
+    }
+    let bc = Bcast::new(K, a.shape, a.a_strides, a.b_strides)?;
+    a.a.check(K, bc.a_reach * 2)?;
+    check::operand(K, "b", bc.b_reach * 2, a.b.len())?;
+    check::operand(K, "y", bc.n * 2, y.len())?;
+    let range = split.range(bc.n);
+    let mut w = bc.start(range.start);
+    for i in range {
+        let x = a.a.at16(y, w.ao);
+        let bv = u16::load(a.b, w.bo).unwrap_or(0);
+        let v = match a.ty {
+            FloatType::F16 => a.op.apply_f16(F16(x), F16(bv)).0,
+            FloatType::Bf16 => a.op.apply_bf16(Bf16(x), Bf16(bv)).0,
+        };
+        put16(y, i, v);
+        bc.step(&mut w);
     }
     Ok(())
 }

@@ -425,6 +425,39 @@ pub fn add_i8_kernel(a: &AddI8<'_>, out: &mut [u8], split: Split) -> Result<(), 
     Ok(())
 }
 
+/// The add with numpy broadcasting (runtime-c `gapc_add_i8_bcast_args_t`):
+/// `out` is contiguous `[shape]`, `a` and `b` read through the walk of
+/// [`crate::bcast::Bcast`].
+#[derive(Debug, Clone, Copy)]
+pub struct AddI8Bcast<'a> {
+    pub a: &'a [u8],
+    pub b: &'a [u8],
+    pub shape: &'a [u32],
+    pub a_strides: &'a [u32],
+    pub b_strides: &'a [u32],
+    pub p: AddParams,
+}
+
+/// `out[i] = add_i8(a[walk.ao], b[walk.bo])`; splits output elements.
+pub fn add_i8_bcast_kernel(a: &AddI8Bcast<'_>, out: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "add_i8_bcast_kernel";
+    let bc = crate::bcast::Bcast::new(K, a.shape, a.a_strides, a.b_strides)?;
+    check::operand(K, "a", bc.a_reach, a.a.len())?;
+    check::operand(K, "b", bc.b_reach, a.b.len())?;
+    check::operand(K, "out", bc.n, out.len())?;
+    let range = split.range(bc.n);
+    let mut w = bc.start(range.start);
+    for i in range {
+        let x = a.a.get(w.ao).copied().unwrap_or(0) as i8;
+        let y = a.b.get(w.bo).copied().unwrap_or(0) as i8;
+        if let Some(o) = out.get_mut(i) {
+            *o = add_i8(x, y, &a.p) as u8;
+        }
+        bc.step(&mut w);
+    }
+    Ok(())
+}
+
 // -------------------------------------------------------- table lookup ----
 
 /// int8 elementwise unary by a 256-entry table (runtime-c `gapc_lut_i8_args_t`).

@@ -21,6 +21,7 @@
 // Sizes are u32 in the argument structs and become indices as usize.
 const _: () = assert!(usize::BITS >= 32);
 
+pub mod bcast;
 pub mod bundle;
 mod check;
 pub mod convert;
@@ -46,13 +47,13 @@ pub mod prelude {
     pub use crate::datamove::{copy_nd, CopyNd};
     pub use crate::error::{Error, Level};
     pub use crate::kernels_f16::{
-        elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel, patchcorr_f16,
-        scatter_f16, softmax_f16_kernel, Elementwise, EwOp, FcF16, FloatType, Gather, Input,
-        LayerNormF16, PatchCorrF16, ScatterF16, ScatterKind, SoftmaxF16,
+        elementwise_bcast_f16, elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel,
+        patchcorr_f16, scatter_f16, softmax_f16_kernel, Elementwise, ElementwiseBcast, EwOp, FcF16,
+        FloatType, Gather, Input, LayerNormF16, PatchCorrF16, ScatterF16, ScatterKind, SoftmaxF16,
     };
     pub use crate::kernels_i8::{
-        add_i8_kernel, concat_i8, conv_i8, fc_i8, lut_i8, pool_i8, AddI8, ChannelParams, ConcatI8,
-        ConvI8, FcI8, I8Type, LutI8, PoolI8, PoolKind,
+        add_i8_bcast_kernel, add_i8_kernel, concat_i8, conv_i8, fc_i8, lut_i8, pool_i8, AddI8,
+        AddI8Bcast, ChannelParams, ConcatI8, ConvI8, FcI8, I8Type, LutI8, PoolI8, PoolKind,
     };
     pub use crate::memory::{split_io, Dma, Memory};
     pub use crate::ne16::{

@@ -708,11 +708,6 @@ fn map(
                 need(OperandRole::Output(0))?,
             );
             let (m, n) = rows_cols(&y).ok_or("output is not contiguous")?;
-            if rows_cols(&a) != Some((m, n)) || rows_cols(&b) != Some((m, n)) {
-                return Err(
-                    "add operands differ in shape (broadcasting add is not emitted)".into(),
-                );
-            }
             if [a.dtype, b.dtype, y.dtype] != [DType::I8; 3] {
                 return Err("add operands are not int8".into());
             }
@@ -721,13 +716,28 @@ fn map(
                 return Err("the quantizer did not make this add int8".into());
             };
             c.call = "fork";
-            c.args_type = "gapc_add_i8_args_t";
-            c.entry = "gapc_add_i8_kernel";
-            c.fields = vec![
-                ptr("a", "const int8_t", a.level, a.offset),
-                ptr("b", "const int8_t", b.level, b.offset),
-                ptr("out", "int8_t", y.level, y.offset),
-                int("n", m * n),
+            if rows_cols(&a) == Some((m, n)) && rows_cols(&b) == Some((m, n)) {
+                c.args_type = "gapc_add_i8_args_t";
+                c.entry = "gapc_add_i8_kernel";
+                c.fields = vec![
+                    ptr("a", "const int8_t", a.level, a.offset),
+                    ptr("b", "const int8_t", b.level, b.offset),
+                    ptr("out", "int8_t", y.level, y.offset),
+                    int("n", m * n),
+                ];
+            } else {
+                // Operands of different shapes: numpy broadcasting.
+                let (ao, bo, walk) = bcast_walk(g, k, &a, &b, &y)?;
+                c.args_type = "gapc_add_i8_bcast_args_t";
+                c.entry = "gapc_add_i8_bcast_kernel";
+                c.fields = vec![
+                    ptr("a", "const int8_t", a.level, a.offset + ao),
+                    ptr("b", "const int8_t", b.level, b.offset + bo),
+                    ptr("out", "int8_t", y.level, y.offset),
+                ];
+                c.fields.extend(walk);
+            }
+            c.fields.extend([
                 int("p.scale_a", u64::from(q.scale_a)),
                 int("p.scale_b", u64::from(q.scale_b)),
                 int("p.shift", u64::from(q.shift)),
@@ -736,7 +746,7 @@ fn map(
                 sint("p.zero_out", i64::from(q.zero_out)),
                 sint("p.qmin", i64::from(q.qmin)),
                 sint("p.qmax", i64::from(q.qmax)),
-            ];
+            ]);
         }
         KernelKind::Convert => {
             let (x, y) = (need(OperandRole::Input(0))?, need(OperandRole::Output(0))?);
@@ -838,10 +848,31 @@ fn map(
                         gapc_ir::UnaryOp::Sigmoid => "GAPC_EW_SIGMOID",
                         gapc_ir::UnaryOp::Exp => "GAPC_EW_EXP",
                         gapc_ir::UnaryOp::Tanh => "GAPC_EW_TANH",
+                        gapc_ir::UnaryOp::Sqrt => "GAPC_EW_SQRT",
                         other => return Err(format!("{other:?}: no fp16 elementwise kernel")),
                     },
                     false,
                 ),
+                // Pow with a constant exponent of 2 or 0.5 is a unary kernel
+                // on the base (gapc_quant::reference::pow_kernel).
+                Some(Op::Binary(gapc_ir::BinaryOp::Pow)) => {
+                    let e = g
+                        .node(k.node)
+                        .input(1)
+                        .and_then(|v| g.const_data(v))
+                        .ok_or("Pow with a run-time exponent has no fp16 kernel")?;
+                    let ev: Vec<f32> = e.data().to_f64_vec().iter().map(|&v| v as f32).collect();
+                    match gapc_quant::reference::pow_kernel(&ev) {
+                        Some(gapc_quant::reference::PowKernel::Square) => ("GAPC_EW_SQUARE", false),
+                        Some(gapc_quant::reference::PowKernel::Sqrt) => ("GAPC_EW_SQRT", false),
+                        None => {
+                            return Err(
+                                "Pow has an fp16 kernel for a constant exponent of 2 or 0.5 only"
+                                    .into(),
+                            )
+                        }
+                    }
+                }
                 Some(Op::Binary(b)) => (
                     match b {
                         gapc_ir::BinaryOp::Add => "GAPC_EW_ADD",
@@ -856,6 +887,10 @@ fn map(
             };
             let mut x = need(OperandRole::Input(0))?;
             let y = need(OperandRole::Output(0))?;
+            let commutes = matches!(ew, "GAPC_EW_ADD" | "GAPC_EW_MUL");
+            if binary && !flat_binary(&x, &need(OperandRole::Input(1))?, &y, commutes) {
+                return elementwise_bcast(g, k, ew, x, need(OperandRole::Input(1))?, y, c);
+            }
             let mut second = OperandRole::Input(1);
             // A commutative op whose first operand is the broadcast one
             // (`w * x` of a squeeze-excite gate): the kernel broadcasts its
@@ -1435,6 +1470,137 @@ fn fill(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Result<
 
 /// Transposes and same-order copies as one strided N-d copy: for every output
 /// index, read the input at `sum(index[d] * src_strides[d])`.
+/// Whether `gapc_elementwise_f16` computes `y = op(a, b)`: same-size
+/// contiguous operands, or a `b` (either operand of a commutative op, which
+/// the caller swaps) that repeats along the leading dims (`b[i % b_len]`).
+fn flat_binary(a: &Op_, b: &Op_, y: &Op_, commutes: bool) -> bool {
+    let n: u64 = y.shape.iter().product();
+    let trailing = |o: &Op_| {
+        let no: u64 = o.shape.iter().product();
+        let os: Vec<u64> = o.shape.iter().copied().skip_while(|&d| d == 1).collect();
+        no == n || (no > 0 && n % no == 0 && y.shape.ends_with(&os))
+    };
+    let flat = |o: &Op_| contiguous(o.shape, o.strides, o.dtype.size_bytes() as u64);
+    if !flat(a) || !flat(b) || !flat(y) {
+        return false;
+    }
+    let na: u64 = a.shape.iter().product();
+    let nb: u64 = b.shape.iter().product();
+    (na == n && trailing(b)) || (commutes && nb == n && trailing(a))
+}
+
+/// Element offset and per-dim element strides (0 along broadcast dims) that
+/// read operand `o` at the output tile's index: dims are aligned from the
+/// right (numpy), a dim of 1 broadcasts, a dim equal to the tile's follows
+/// it, and a whole operand dim under a partial output tile is read from the
+/// tile's origin.
+fn bcast_view(o: &Op_, y: &Op_, origin: &[u64], full: &[u64]) -> Result<(u64, Vec<u64>), String> {
+    let (ry, ro) = (y.shape.len(), o.shape.len());
+    let elem = o.dtype.size_bytes() as u64;
+    if ro > ry {
+        return Err(format!("operand of rank {ro} for an output of rank {ry}"));
+    }
+    let pad = ry - ro;
+    let (mut off, mut strides) = (0u64, vec![0u64; ry]);
+    for d in pad..ry {
+        let (ext, st) = (o.shape[d - pad], o.strides[d - pad]);
+        if st % elem != 0 {
+            return Err("operand strides are not whole elements".into());
+        }
+        let st = st / elem;
+        let (t, o0) = (y.shape[d], origin.get(d).copied().unwrap_or(0));
+        if ext == 1 {
+            continue;
+        }
+        if ext == t {
+            strides[d] = st;
+        } else if full.get(d) == Some(&ext) && o0 + t <= ext {
+            strides[d] = st;
+            off += o0 * st;
+        } else {
+            return Err(format!("broadcast of {:?} to {:?}", o.shape, y.shape));
+        }
+    }
+    Ok((off, strides))
+}
+
+/// The `gapc_bcast_t` fields (`bc.*`) of a broadcasting binary job and the
+/// byte offsets of its two operands' first elements.
+fn bcast_walk(
+    g: &Graph,
+    k: &Kernel,
+    a: &Op_,
+    b: &Op_,
+    y: &Op_,
+) -> Result<(u64, u64, Vec<Field>), String> {
+    let elem = y.dtype.size_bytes() as u64;
+    if !contiguous(y.shape, y.strides, elem) {
+        return Err("broadcast output tile is not contiguous".into());
+    }
+    if y.shape.len() > crate::context::MAX_OPERAND_RANK || y.shape.is_empty() {
+        return Err(format!(
+            "broadcast of rank {} (1..={})",
+            y.shape.len(),
+            crate::context::MAX_OPERAND_RANK
+        ));
+    }
+    let out_v = *g.node(k.node).outputs.first().ok_or("no output")?;
+    let full: Vec<u64> = g
+        .value(out_v)
+        .ty
+        .shape
+        .static_dims()
+        .ok_or("dynamic output shape")?
+        .iter()
+        .map(|&d| d as u64)
+        .collect();
+    let origin = &k.geometry.out_origin;
+    let (ao, ast) = bcast_view(a, y, origin, &full)?;
+    let (bo, bst) = bcast_view(b, y, origin, &full)?;
+    let fields = vec![
+        int("bc.rank", y.shape.len() as u64),
+        array("bc.shape", y.shape),
+        array("bc.a_strides", &ast),
+        array("bc.b_strides", &bst),
+    ];
+    Ok((
+        ao * a.dtype.size_bytes() as u64,
+        bo * b.dtype.size_bytes() as u64,
+        fields,
+    ))
+}
+
+/// A binary fp16/bf16 op with general numpy broadcasting
+/// (`gapc_elementwise_bcast_f16`).
+fn elementwise_bcast(
+    g: &Graph,
+    k: &Kernel,
+    ew: &str,
+    a: Op_,
+    b: Op_,
+    y: Op_,
+    c: &mut KernelCall,
+) -> Result<(), String> {
+    let ftype = match (a.dtype, b.dtype, y.dtype) {
+        (DType::F16, DType::F16, DType::F16) => "GAPC_FT_F16",
+        (DType::BF16, DType::BF16, DType::BF16) => "GAPC_FT_BF16",
+        _ => return Err("elementwise operands are not all f16 or all bf16".into()),
+    };
+    let (ao, bo, walk) = bcast_walk(g, k, &a, &b, &y)?;
+    c.call = "fork";
+    c.args_type = "gapc_elementwise_bcast_args_t";
+    c.entry = "gapc_elementwise_bcast_f16";
+    c.fields = vec![
+        ptr("a", "const uint16_t", a.level, a.offset + ao),
+        ptr("b", "const uint16_t", b.level, b.offset + bo),
+        ptr("y", "uint16_t", y.level, y.offset),
+    ];
+    c.fields.extend(walk);
+    c.fields.push(sym("op", ew));
+    c.fields.push(sym("type", ftype));
+    Ok(())
+}
+
 fn data_move(p: &Program, k: &Kernel, op: Option<&Op>, c: &mut KernelCall) -> Result<(), String> {
     let ins = k
         .operands

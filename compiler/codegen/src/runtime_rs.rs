@@ -25,6 +25,10 @@ pub const FILES: &[(&str, &str)] = &[
         include_str!("../../../runtime-rs/src/error.rs"),
     ),
     (
+        "gapc-rt/src/bcast.rs",
+        include_str!("../../../runtime-rs/src/bcast.rs"),
+    ),
+    (
         "gapc-rt/src/bundle.rs",
         include_str!("../../../runtime-rs/src/bundle.rs"),
     ),

@@ -645,6 +645,7 @@ fn translate(
         "gapc_fc_i8_args_t" => ("FcI8", "fc_i8", "out"),
         "gapc_pool_i8_args_t" => ("PoolI8", "pool_i8", "out"),
         "gapc_add_i8_args_t" => ("AddI8", "add_i8_kernel", "out"),
+        "gapc_add_i8_bcast_args_t" => ("AddI8Bcast", "add_i8_bcast_kernel", "out"),
         "gapc_convert_args_t" => ("Convert", "convert", "y"),
         "gapc_softmax_f16_args_t" => ("SoftmaxF16", "softmax_f16_kernel", "y"),
         "gapc_instancenorm_f16_args_t" => ("InstanceNormF16", "instancenorm_f16", "y"),
@@ -652,6 +653,7 @@ fn translate(
             ("Relu16", "relu16", "y")
         }
         "gapc_elementwise_args_t" => ("Elementwise", "elementwise_f16", "y"),
+        "gapc_elementwise_bcast_args_t" => ("ElementwiseBcast", "elementwise_bcast_f16", "y"),
         "gapc_relu_i8_args_t" => ("ReluI8", "relu_i8", "y"),
         "gapc_clip_i8_args_t" => ("ClipI8", "clip_i8", "y"),
         "gapc_lut_i8_args_t" => ("LutI8", "lut_i8", "y"),
@@ -837,10 +839,14 @@ fn translate(
             };
             fields.push(kind);
         }
-        "AddI8" => {
+        "AddI8" | "AddI8Bcast" => {
             fields.push(slice("a", must(slot("a", false)?, "a")?));
             fields.push(slice("b", must(slot("b", false)?, "b")?));
-            fields.push(field("n", "lit", val("n")?));
+            if args_type == "AddI8" {
+                fields.push(field("n", "lit", val("n")?));
+            } else {
+                bcast_fields(&mut fields, &val)?;
+            }
             let mut sub = Vec::new();
             for (n, c) in [
                 ("scale_a", "p.scale_a"),
@@ -897,6 +903,18 @@ fn translate(
                 fields.push(field("b_len", "lit", lit_or("b_len", "0")));
                 fields.push(field("op", "lit", ew_op(&val("op")?)?));
             }
+            fields.push(field("ty", "lit", ty));
+        }
+        "ElementwiseBcast" => {
+            let ty = match val("type")?.as_str() {
+                "GAPC_FT_F16" => "FloatType::F16",
+                "GAPC_FT_BF16" => "FloatType::Bf16",
+                t => return Err(format!("float type {t}")),
+            };
+            fields.push(input("a", slot("a", true)?));
+            fields.push(slice("b", must(slot("b", false)?, "b")?));
+            bcast_fields(&mut fields, &val)?;
+            fields.push(field("op", "lit", ew_op(&val("op")?)?));
             fields.push(field("ty", "lit", ty));
         }
         "ReluI8" => {
@@ -1007,6 +1025,21 @@ fn input(name: &'static str, s: Option<usize>) -> FieldRs {
     }
 }
 
+/// gapc-rt's `shape`/`a_strides`/`b_strides` of a C `gapc_bcast_t` (`bc.*`).
+fn bcast_fields(
+    fields: &mut Vec<FieldRs>,
+    val: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<(), String> {
+    for (rs, c) in [
+        ("shape", "bc.shape"),
+        ("a_strides", "bc.a_strides"),
+        ("b_strides", "bc.b_strides"),
+    ] {
+        fields.push(field(rs, "u32s", val(c)?));
+    }
+    Ok(())
+}
+
 fn ew_op(c: &str) -> Result<&'static str, String> {
     Ok(match c {
         "GAPC_EW_ADD" => "EwOp::Add",
@@ -1018,6 +1051,8 @@ fn ew_op(c: &str) -> Result<&'static str, String> {
         "GAPC_EW_TANH" => "EwOp::Tanh",
         "GAPC_EW_RSQRT" => "EwOp::Rsqrt",
         "GAPC_EW_RECIP" => "EwOp::Recip",
+        "GAPC_EW_SQRT" => "EwOp::Sqrt",
+        "GAPC_EW_SQUARE" => "EwOp::Square",
         other => return Err(format!("elementwise op {other}")),
     })
 }

@@ -664,6 +664,49 @@ fn avgpool_i8(
     Ok(out)
 }
 
+/// Float sqrt of the contract: `x · rsqrt_f32(x)` in f32 (±0 stays ±0,
+/// a negative x gives NaN), rounded once to storage by the caller.
+pub fn sqrt_f32(x: f32) -> f32 {
+    if x == 0.0 {
+        x
+    } else {
+        x * rsqrt_f32(x)
+    }
+}
+
+/// The float kernels of `Pow(x, e)`: an exponent that is one value (any
+/// shape, all elements equal) of 2 or 0.5. Other exponents have no float
+/// kernel (no general pow without a host libm).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PowKernel {
+    /// `f32(x)·f32(x)`, rounded once.
+    Square,
+    /// [`sqrt_f32`], rounded once.
+    Sqrt,
+}
+
+/// Which float kernel computes `Pow` with these exponent values, if any.
+pub fn pow_kernel(exponent: &[f32]) -> Option<PowKernel> {
+    let (&first, rest) = exponent.split_first()?;
+    if rest.iter().any(|&e| e.to_bits() != first.to_bits()) {
+        return None;
+    }
+    if first == 2.0 {
+        Some(PowKernel::Square)
+    } else if first == 0.5 {
+        Some(PowKernel::Sqrt)
+    } else {
+        None
+    }
+}
+
+fn describe_exponent(e: &[f32]) -> String {
+    match e {
+        [v] => format!("{v}"),
+        _ => format!("tensor of {} values", e.len()),
+    }
+}
+
 fn float_data(v: Vec<f32>, p: Prec) -> Data {
     match p {
         Prec::Fp16 => Data::F16(v.into_iter().map(f16_from_f32).collect()),
@@ -699,7 +742,6 @@ fn float_node(
     if p == Prec::F32 || !has_float {
         return interp(&node.op, ins);
     }
-    let _ = g;
     let unary = |f: fn(f32) -> f32| -> R<Vec<Tensor>> {
         let x = f32s(req(ins, 0)?)?;
         Ok(vec![tensor(
@@ -711,7 +753,7 @@ fn float_node(
         Op::Unary(UnaryOp::Sigmoid) => unary(sigmoid_f32),
         Op::Unary(UnaryOp::Exp) => unary(exp_f32),
         Op::Unary(UnaryOp::Tanh) => unary(tanh_f32),
-        Op::Unary(UnaryOp::Sqrt) => unary(|x| if x == 0.0 { 0.0 } else { x * rsqrt_f32(x) }),
+        Op::Unary(UnaryOp::Sqrt) => unary(sqrt_f32),
         Op::Binary(BinaryOp::Div) => {
             let a = widen(req(ins, 0)?)?;
             let b = widen(req(ins, 1)?)?;
@@ -720,7 +762,20 @@ fn float_node(
             let out = interp(&Op::Binary(BinaryOp::Mul), &[Some(&a), Some(&r)])?;
             out.into_iter().map(|t| narrow(t, p)).collect()
         }
-        Op::Binary(BinaryOp::Pow) => Err(format!("Pow has no {} kernel", p.name())),
+        Op::Binary(BinaryOp::Pow) => {
+            let e = f32s(req(ins, 1)?)?;
+            let constant = node.input(1).and_then(|v| g.const_data(v)).is_some();
+            match pow_kernel(&e).filter(|_| constant) {
+                Some(PowKernel::Square) => unary(|x| x * x),
+                Some(PowKernel::Sqrt) => unary(sqrt_f32),
+                None => Err(format!(
+                    "Pow has no {} kernel for {} exponent {}: only a constant 2 (x·x) or 0.5 (sqrt)",
+                    p.name(),
+                    if constant { "the constant" } else { "a run-time" },
+                    describe_exponent(&e)
+                )),
+            }
+        }
         Op::PatchCorr { radius } => patch_corr(p, *radius, ins, od),
         Op::LayerNorm { axis, epsilon } => {
             if p != Prec::Fp16 {

@@ -37,6 +37,10 @@ pub const NORM_F16: InstrMix = InstrMix { int: 6.0, fp: 6.0 };
 /// fp16 elementwise binary/unary op (add, mul, relu, ...), 2-lane SIMD:
 /// per pair 2 loads + 1 store and 1 vector FPU op.
 pub const ELEMWISE_F16: InstrMix = InstrMix { int: 1.5, fp: 0.5 };
+/// fp16 binary op with general broadcasting (`gapc_elementwise_bcast_f16`),
+/// scalar: 2 loads + 1 store, 1 FPU op, and the odometer step (2 offset
+/// adds, index increment, compare + branch).
+pub const ELEMWISE_BCAST_F16: InstrMix = InstrMix { int: 8.0, fp: 1.0 };
 /// Division / reciprocal (bit-trick seed + 3 Newton steps, then a multiply).
 pub const DIV_F16: InstrMix = InstrMix { int: 5.0, fp: 7.0 };
 /// Square root via rsqrt seed + 3 Newton steps.
@@ -111,6 +115,31 @@ fn per_core(total: f64, cores: u32) -> u64 {
     (total / f64::from(cores.max(1))).ceil() as u64
 }
 
+/// Whether a binary elementwise job needs the broadcasting kernel: an input
+/// that is neither the output's size nor a trailing-dims repeat of it (the
+/// flat kernel's `b[i % b_len]`, which takes the repeat as its second
+/// operand, or either one of a commutative op; codegen `flat_binary`).
+fn general_broadcast(k: &Kernel, commutes: bool) -> bool {
+    let Some(y) = first(k, OperandRole::Output(0)) else {
+        return false;
+    };
+    let n = y.elements();
+    let ins: Vec<&Operand> = k
+        .operands
+        .iter()
+        .filter(|o| matches!(o.role, OperandRole::Input(_)))
+        .collect();
+    let repeats = |o: &Operand| {
+        let s: Vec<u64> = o.shape.iter().copied().skip_while(|&d| d == 1).collect();
+        o.elements() == n || (o.elements() > 0 && y.shape.ends_with(&s))
+    };
+    let [a, b] = ins[..] else {
+        return false;
+    };
+    let flat = (a.elements() == n && repeats(b)) || (commutes && b.elements() == n && repeats(a));
+    !flat
+}
+
 /// Ops whose elementwise kernel is exp-based (charged like a softmax element).
 fn is_exp_like(op: &str) -> bool {
     matches!(op, "Exp" | "Sigmoid" | "Tanh" | "Softmax")
@@ -183,6 +212,8 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 mix_cycles(t, out, DIV_F16, cores)
             } else if op == "Sqrt" {
                 mix_cycles(t, out, SQRT_F16, cores)
+            } else if general_broadcast(k, matches!(op, "Add" | "Mul")) {
+                mix_cycles(t, out, ELEMWISE_BCAST_F16, cores)
             } else {
                 mix_cycles(t, out, ELEMWISE_F16, cores)
             }
