@@ -423,6 +423,23 @@ typedef struct {
 } gapc_elementwise_bcast_args_t;
 void gapc_elementwise_bcast_f16(void *args);
 
+/* ReduceSum/Mean/Max over a contiguous f16 tile of `shape` (rank
+ * 1..GAPC_EW_MAX_RANK), reducing the dims whose bit is set in `reduced`
+ * (bit d = dim d); y is contiguous over the kept dims in row-major order.
+ * Each output's window is visited in row-major order, accumulated in f32
+ * (kernels::reduce_f16: sum s = s + f32(v); mean s * recip_f32(n); max
+ * keeps the first element unless a later one is greater). Splits outputs. */
+typedef enum { GAPC_REDUCE_SUM = 0, GAPC_REDUCE_MEAN = 1, GAPC_REDUCE_MAX = 2 } gapc_reduce_kind_t;
+typedef struct {
+    const gapc_f16_t *x;
+    gapc_f16_t *y;
+    uint32_t rank;
+    uint32_t shape[GAPC_EW_MAX_RANK];
+    uint32_t reduced;
+    gapc_reduce_kind_t kind;
+} gapc_reduce_f16_args_t;
+void gapc_reduce_f16(void *args);
+
 /* Conversions (split elements). */
 typedef enum {
     GAPC_CVT_I8_TO_F16 = 0, /* dequantize: f16((q - zp) * scale) */

@@ -226,6 +226,68 @@ void gapc_elementwise_bcast_f16(void *args)
     }
 }
 
+void gapc_reduce_f16(void *args)
+{
+    const gapc_reduce_f16_args_t *a = (const gapc_reduce_f16_args_t *)args;
+    if (a->rank == 0 || a->rank > GAPC_EW_MAX_RANK) {
+        return;
+    }
+    uint32_t stride[GAPC_EW_MAX_RANK];
+    uint32_t outs = 1, n = 1, s = 1;
+    for (uint32_t d = a->rank; d-- > 0;) {
+        stride[d] = s;
+        s *= a->shape[d];
+        if (a->reduced & (1u << d)) {
+            n *= a->shape[d];
+        } else {
+            outs *= a->shape[d];
+        }
+    }
+    if (n == 0) {
+        return;
+    }
+    float n_inv = gapc_recip_f32((float)n);
+    uint32_t o0, o1;
+    gapc_core_split(outs, &o0, &o1);
+    for (uint32_t o = o0; o < o1; o++) {
+        /* Base offset of output o: its kept index, decoded innermost first. */
+        size_t base = 0;
+        uint32_t rest = o;
+        for (uint32_t d = a->rank; d-- > 0;) {
+            if (!(a->reduced & (1u << d))) {
+                base += (size_t)(rest % a->shape[d]) * stride[d];
+                rest /= a->shape[d];
+            }
+        }
+        /* The window in row-major order: an odometer over the reduced dims. */
+        uint32_t idx[GAPC_EW_MAX_RANK] = {0};
+        size_t off = base;
+        float acc = a->kind == GAPC_REDUCE_MAX ? gapc_f16_to_f32(a->x[off]) : 0.0f;
+        for (uint32_t t = 0; t < n; t++) {
+            float v = gapc_f16_to_f32(a->x[off]);
+            if (a->kind == GAPC_REDUCE_MAX) {
+                if (v > acc) {
+                    acc = v;
+                }
+            } else {
+                acc = acc + v;
+            }
+            for (uint32_t d = a->rank; d-- > 0;) {
+                if (!(a->reduced & (1u << d))) {
+                    continue;
+                }
+                off += stride[d];
+                if (++idx[d] < a->shape[d]) {
+                    break;
+                }
+                off -= (size_t)a->shape[d] * stride[d];
+                idx[d] = 0;
+            }
+        }
+        a->y[o] = gapc_f16_from_f32(a->kind == GAPC_REDUCE_MEAN ? acc * n_inv : acc);
+    }
+}
+
 void gapc_convert(void *args)
 {
     const gapc_convert_args_t *a = (const gapc_convert_args_t *)args;

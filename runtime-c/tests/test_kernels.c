@@ -441,6 +441,32 @@ TEST(elementwise_broadcast)
     CHECK_EQ_INT(y[0], 0x1234);
 }
 
+/* Reduce [2,3,4] over dims {0, 2} (bits 0b101): windows in row-major order,
+ * f32 accumulation, on 1 and 8 cores. */
+TEST(reduce_f16_over_axes)
+{
+    gapc_f16_t x[24], y[3];
+    for (int i = 0; i < 24; i++) x[i] = h(0.37f * (float)i - 3.0f);
+    gapc_reduce_f16_args_t r = {x, y, 3, {2, 3, 4}, 5u, GAPC_REDUCE_SUM};
+    for (int kind = 0; kind < 3; kind++) {
+        r.kind = (gapc_reduce_kind_t)kind;
+        for (int cores = 1; cores <= 8; cores += 7) {
+            pi_cl_team_fork(cores, gapc_reduce_f16, &r);
+            for (int j = 0; j < 3; j++) {
+                float s = 0.0f, m = gapc_f16_to_f32(x[j * 4]);
+                for (int i = 0; i < 2; i++)
+                    for (int k = 0; k < 4; k++) {
+                        float v = gapc_f16_to_f32(x[(i * 3 + j) * 4 + k]);
+                        s = s + v;
+                        if (v > m) m = v;
+                    }
+                float want = kind == GAPC_REDUCE_SUM ? s : kind == GAPC_REDUCE_MEAN ? s * gapc_recip_f32(8.0f) : m;
+                CHECK_EQ_INT(y[j], gapc_f16_from_f32(want));
+            }
+        }
+    }
+}
+
 TEST(elementwise_and_conversions)
 {
     gapc_f16_t a[4] = {h(1), h(2), h(0), h(-3)}, b[2] = {h(2), h(0.5f)}, y[4];
@@ -674,6 +700,7 @@ int main(void)
     RUN(patchcorr_hand_and_direct);
     RUN(bundle_adjust_runs_on_core0);
     RUN(elementwise_broadcast);
+    RUN(reduce_f16_over_axes);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

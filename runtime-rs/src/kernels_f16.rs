@@ -10,7 +10,7 @@ use crate::le::Le;
 use crate::numerics::{
     add_bf16, add_f16, bf16_from_f32, bf16_to_f32, div_bf16, div_f16, exp_bf16, exp_f16,
     f16_from_f32, f16_to_f32, layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16,
-    recip_bf16, recip_f16, rsqrt_bf16, rsqrt_f16, rsqrt_f32, sigmoid_bf16, sigmoid_f16,
+    recip_bf16, recip_f16, recip_f32, rsqrt_bf16, rsqrt_f16, rsqrt_f32, sigmoid_bf16, sigmoid_f16,
     softmax_apply, softmax_stats, sub_bf16, sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
 };
 use crate::split::Split;
@@ -472,6 +472,112 @@ pub fn elementwise_bcast_f16(
         };
         put16(y, i, v);
         bc.step(&mut w);
+    }
+    Ok(())
+}
+
+/// The reduction of [`reduce_f16`] (runtime-c `gapc_reduce_kind_t`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ReduceKind {
+    Sum,
+    Mean,
+    Max,
+}
+
+/// ReduceSum/Mean/Max over a contiguous f16 tile (runtime-c
+/// `gapc_reduce_f16_args_t`): dims whose bit is set in `reduced` are
+/// reduced, `y` is row-major over the kept dims.
+#[derive(Debug, Clone, Copy)]
+pub struct ReduceF16<'a> {
+    pub x: &'a [u8],
+    pub shape: &'a [u32],
+    pub reduced: u32,
+    pub kind: ReduceKind,
+}
+
+/// Each output's window in row-major order, accumulated in f32 (sum
+/// `s + f32(v)`, mean `s · recip_f32(n)`, max keeps the first element unless
+/// a later one is greater); splits outputs.
+pub fn reduce_f16(a: &ReduceF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "reduce_f16";
+    let rank = a.shape.len();
+    if rank == 0 || rank > crate::bcast::MAX_RANK {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "rank must be 1..=6",
+        });
+    }
+    let red = |d: usize| a.reduced & (1u32 << d) != 0;
+    let mut stride = [0usize; crate::bcast::MAX_RANK];
+    let (mut outs, mut n, mut s) = (1usize, 1usize, 1usize);
+    for d in (0..rank).rev() {
+        let ext = a.shape[d] as usize;
+        stride[d] = s;
+        s = s.checked_mul(ext).ok_or(Error::Shape {
+            kernel: K,
+            what: "addresses overflow",
+        })?;
+        if red(d) {
+            n *= ext;
+        } else {
+            outs *= ext;
+        }
+    }
+    if n == 0 {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "empty reduction window",
+        });
+    }
+    check::operand(K, "x", s * 2, a.x.len())?;
+    check::operand(K, "y", outs * 2, y.len())?;
+    let n_inv = recip_f32(n as f32);
+    for o in split.range(outs) {
+        let mut base = 0usize;
+        let mut rest = o;
+        for d in (0..rank).rev() {
+            if !red(d) {
+                let ext = a.shape[d] as usize;
+                base += (rest % ext) * stride[d];
+                rest /= ext;
+            }
+        }
+        let at = |i: usize| f16_to_f32(F16(u16::load(a.x, i).unwrap_or(0)));
+        let mut idx = [0usize; crate::bcast::MAX_RANK];
+        let mut off = base;
+        let mut acc = if a.kind == ReduceKind::Max {
+            at(off)
+        } else {
+            0.0
+        };
+        for _ in 0..n {
+            let v = at(off);
+            if a.kind == ReduceKind::Max {
+                if v > acc {
+                    acc = v;
+                }
+            } else {
+                acc += v;
+            }
+            for d in (0..rank).rev() {
+                if !red(d) {
+                    continue;
+                }
+                off += stride[d];
+                idx[d] += 1;
+                if idx[d] < a.shape[d] as usize {
+                    break;
+                }
+                off -= a.shape[d] as usize * stride[d];
+                idx[d] = 0;
+            }
+        }
+        let v = if a.kind == ReduceKind::Mean {
+            acc * n_inv
+        } else {
+            acc
+        };
+        put16(y, o, f16_from_f32(v).0);
     }
     Ok(())
 }

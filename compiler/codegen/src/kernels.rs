@@ -840,6 +840,14 @@ fn map(
                 f32_bits("eps", *epsilon),
             ];
         }
+        KernelKind::ClusterElementwiseF16 if matches!(op, Some(Op::Reduce(_))) => reduce(
+            g,
+            k,
+            op,
+            need(OperandRole::Input(0))?,
+            need(OperandRole::Output(0))?,
+            c,
+        )?,
         KernelKind::ClusterElementwiseF16 => {
             let (ew, binary) = match op {
                 Some(Op::Unary(u)) => (
@@ -1522,6 +1530,80 @@ fn bcast_view(o: &Op_, y: &Op_, origin: &[u64], full: &[u64]) -> Result<(u64, Ve
         }
     }
     Ok((off, strides))
+}
+
+/// ReduceSum/Mean/Max in fp16 (`gapc_reduce_f16`): the input tile's dims
+/// with the reduced ones marked; the output tile holds the kept dims.
+fn reduce(
+    g: &Graph,
+    k: &Kernel,
+    op: Option<&Op>,
+    x: Op_,
+    y: Op_,
+    c: &mut KernelCall,
+) -> Result<(), String> {
+    let Some(Op::Reduce(r)) = op else {
+        return Err("not a Reduce".into());
+    };
+    if x.dtype != DType::F16 || y.dtype != DType::F16 {
+        return Err("Reduce operands are not f16".into());
+    }
+    if !contiguous(x.shape, x.strides, 2) || !contiguous(y.shape, y.strides, 2) {
+        return Err("Reduce tiles are not contiguous".into());
+    }
+    let rank = x.shape.len();
+    if rank == 0 || rank > crate::context::MAX_OPERAND_RANK {
+        return Err(format!(
+            "Reduce of rank {rank} (1..={})",
+            crate::context::MAX_OPERAND_RANK
+        ));
+    }
+    let node = g.node(k.node);
+    let axes = match node.input(1) {
+        Some(v) => g
+            .const_data(v)
+            .ok_or("Reduce axes are not a constant")?
+            .data()
+            .to_i64_vec()
+            .ok_or("Reduce axes are not integers")?,
+        None => Vec::new(),
+    };
+    let mask = gapc_quant::reference::reduce_mask(rank, &axes, r.noop_with_empty_axes)?;
+    let kept: u64 = x
+        .shape
+        .iter()
+        .zip(&mask)
+        .filter(|(_, &m)| !m)
+        .map(|(&d, _)| d)
+        .product();
+    if kept != y.shape.iter().product::<u64>() {
+        return Err(format!(
+            "Reduce tile {:?} does not match its output tile {:?}",
+            x.shape, y.shape
+        ));
+    }
+    let bits = mask
+        .iter()
+        .enumerate()
+        .filter(|(_, &m)| m)
+        .fold(0u64, |b, (d, _)| b | 1 << d);
+    let kind = match r.op {
+        gapc_ir::ReduceOp::Sum => "GAPC_REDUCE_SUM",
+        gapc_ir::ReduceOp::Mean => "GAPC_REDUCE_MEAN",
+        gapc_ir::ReduceOp::Max => "GAPC_REDUCE_MAX",
+    };
+    c.call = "fork";
+    c.args_type = "gapc_reduce_f16_args_t";
+    c.entry = "gapc_reduce_f16";
+    c.fields = vec![
+        ptr("x", "const gapc_f16_t", x.level, x.offset),
+        ptr("y", "gapc_f16_t", y.level, y.offset),
+        int("rank", rank as u64),
+        array("shape", x.shape),
+        int("reduced", bits),
+        sym("kind", kind),
+    ];
+    Ok(())
 }
 
 /// The `gapc_bcast_t` fields (`bc.*`) of a broadcasting binary job and the

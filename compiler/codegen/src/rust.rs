@@ -654,6 +654,7 @@ fn translate(
         }
         "gapc_elementwise_args_t" => ("Elementwise", "elementwise_f16", "y"),
         "gapc_elementwise_bcast_args_t" => ("ElementwiseBcast", "elementwise_bcast_f16", "y"),
+        "gapc_reduce_f16_args_t" => ("ReduceF16", "reduce_f16", "y"),
         "gapc_relu_i8_args_t" => ("ReluI8", "relu_i8", "y"),
         "gapc_clip_i8_args_t" => ("ClipI8", "clip_i8", "y"),
         "gapc_lut_i8_args_t" => ("LutI8", "lut_i8", "y"),
@@ -916,6 +917,18 @@ fn translate(
             bcast_fields(&mut fields, &val)?;
             fields.push(field("op", "lit", ew_op(&val("op")?)?));
             fields.push(field("ty", "lit", ty));
+        }
+        "ReduceF16" => {
+            fields.push(slice("x", must(slot("x", false)?, "x")?));
+            fields.push(field("shape", "u32s", val("shape")?));
+            fields.push(field("reduced", "lit", val("reduced")?));
+            let kind = match val("kind")?.as_str() {
+                "GAPC_REDUCE_SUM" => "ReduceKind::Sum",
+                "GAPC_REDUCE_MEAN" => "ReduceKind::Mean",
+                "GAPC_REDUCE_MAX" => "ReduceKind::Max",
+                v => return Err(format!("reduce kind {v}")),
+            };
+            fields.push(field("kind", "lit", kind));
         }
         "ReluI8" => {
             fields.push(slice("x", must(slot("x", false)?, "x")?));

@@ -111,10 +111,136 @@ pub fn softmax_f16(x: &[f16]) -> Result<Vec<f16>, NumericsError> {
     Ok(e.iter().map(|&v| f16_from_f32(v * inv)).collect())
 }
 
+/// The reduction of [`reduce_f16`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReduceKind {
+    Sum,
+    Mean,
+    Max,
+}
+
+/// ReduceSum/Mean/Max of a row-major f16 tensor of `dims` over the dims
+/// where `reduced` is true; the result is row-major over the kept dims.
+/// For each output element the reduced elements are visited in row-major
+/// order of the input:
+///
+/// ```text
+/// Sum:  s = 0;  for v: s = s + f32(v)                 y = f16(s)
+/// Mean: the same s, n_inv = recip_f32((float)n)       y = f16(s · n_inv)
+/// Max:  m = f32(first);  for the rest: if f32(v) > m { m = f32(v) }   y = f16(m)
+/// ```
+///
+/// (n = reduced elements per output; a NaN first element stays, later NaNs
+/// are skipped; with no reduced dim each output is its one element.)
+pub fn reduce_f16(
+    x: &[f16],
+    dims: &[usize],
+    reduced: &[bool],
+    kind: ReduceKind,
+) -> Result<Vec<f16>, NumericsError> {
+    if dims.len() != reduced.len() {
+        return Err(NumericsError::LengthMismatch {
+            what: "reduce mask",
+            got: reduced.len(),
+            expected: dims.len(),
+        });
+    }
+    let total: usize = dims.iter().product();
+    if x.len() != total {
+        return Err(NumericsError::LengthMismatch {
+            what: "reduce input",
+            got: x.len(),
+            expected: total,
+        });
+    }
+    let n: usize = dims
+        .iter()
+        .zip(reduced)
+        .filter(|(_, &r)| r)
+        .map(|(&d, _)| d)
+        .product();
+    if n == 0 {
+        return Err(NumericsError::Empty {
+            what: "reduce window",
+        });
+    }
+    // Row-major strides of the input, then output slot of every input
+    // element: visiting inputs in order visits each output's window in
+    // row-major order, so accumulating in input order is the contract.
+    let rank = dims.len();
+    let mut strides = vec![1usize; rank];
+    for d in (0..rank.saturating_sub(1)).rev() {
+        strides[d] = strides[d + 1] * dims[d + 1];
+    }
+    let outs = total / n;
+    let mut acc = vec![0.0f32; outs];
+    let mut seen = vec![false; outs];
+    for (i, &v) in x.iter().enumerate() {
+        let mut o = 0usize;
+        for d in 0..rank {
+            if !reduced[d] {
+                o = o * dims[d] + (i / strides[d]) % dims[d];
+            }
+        }
+        let f = f16_to_f32(v);
+        match kind {
+            ReduceKind::Sum | ReduceKind::Mean => acc[o] += f,
+            ReduceKind::Max => {
+                if !seen[o] || f > acc[o] {
+                    acc[o] = f;
+                }
+            }
+        }
+        seen[o] = true;
+    }
+    let n_inv = recip_f32(n as f32);
+    Ok(acc
+        .into_iter()
+        .map(|s| {
+            f16_from_f32(match kind {
+                ReduceKind::Mean => s * n_inv,
+                _ => s,
+            })
+        })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::float::f16_from_f32 as h;
+
+    #[test]
+    fn reduce_visits_windows_in_row_major_order() {
+        // [2,3,4] over axes {0, 2}: out[j] over i, k in that order.
+        let x: Vec<f16> = (0..24).map(|i| h(i as f32 * 0.37 - 3.0)).collect();
+        let dims = [2, 3, 4];
+        let mask = [true, false, true];
+        let sum = reduce_f16(&x, &dims, &mask, ReduceKind::Sum).unwrap();
+        let mean = reduce_f16(&x, &dims, &mask, ReduceKind::Mean).unwrap();
+        let max = reduce_f16(&x, &dims, &mask, ReduceKind::Max).unwrap();
+        assert_eq!(sum.len(), 3);
+        for j in 0..3 {
+            let mut s = 0.0f32;
+            let mut m = f32::NEG_INFINITY;
+            for i in 0..2 {
+                for k in 0..4 {
+                    let v = f16_to_f32(x[(i * 3 + j) * 4 + k]);
+                    s += v;
+                    m = m.max(v);
+                }
+            }
+            assert_eq!(sum[j], h(s));
+            assert_eq!(mean[j], h(s * recip_f32(8.0)));
+            assert_eq!(max[j], h(m));
+        }
+        // No reduced dim: every output is its element; a mask of the wrong
+        // length and an empty window are errors.
+        let id = reduce_f16(&x, &dims, &[false; 3], ReduceKind::Mean).unwrap();
+        assert_eq!(id, x);
+        assert!(reduce_f16(&x, &dims, &[true], ReduceKind::Sum).is_err());
+        assert!(reduce_f16(&[], &[0], &[true], ReduceKind::Sum).is_err());
+    }
 
     /// Small deterministic generator (xorshift64*), so the tests need no RNG crate.
     struct Rng(u64);

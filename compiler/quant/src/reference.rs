@@ -28,7 +28,7 @@ use gapc_numerics::float::{
     bf16_from_f32, bf16_to_f32, dequantize_bf16, dequantize_f16, f16_from_f32, f16_to_f32,
 };
 use gapc_numerics::int8::requantize;
-use gapc_numerics::kernels::{layernorm_f16, softmax_f16};
+use gapc_numerics::kernels::{layernorm_f16, reduce_f16, softmax_f16, ReduceKind};
 
 type R<T> = Result<T, String>;
 
@@ -664,6 +664,24 @@ fn avgpool_i8(
     Ok(out)
 }
 
+/// Which dims of a rank-`rank` input a Reduce reduces: the `axes`
+/// (negative from the end), or with none every dim unless
+/// `noop_with_empty_axes` (ONNX).
+pub fn reduce_mask(rank: usize, axes: &[i64], noop_with_empty_axes: bool) -> R<Vec<bool>> {
+    if axes.is_empty() {
+        return Ok(vec![!noop_with_empty_axes; rank]);
+    }
+    let mut mask = vec![false; rank];
+    for &a in axes {
+        let ax = if a < 0 { a + rank as i64 } else { a };
+        if !(0..rank as i64).contains(&ax) {
+            return Err(format!("Reduce axis {a} is out of range for rank {rank}"));
+        }
+        mask[ax as usize] = true;
+    }
+    Ok(mask)
+}
+
 /// Float sqrt of the contract: `x · rsqrt_f32(x)` in f32 (±0 stays ±0,
 /// a negative x gives NaN), rounded once to storage by the caller.
 pub fn sqrt_f32(x: f32) -> f32 {
@@ -775,6 +793,30 @@ fn float_node(
                     describe_exponent(&e)
                 )),
             }
+        }
+        Op::Reduce(r) => {
+            if p != Prec::Fp16 {
+                return Err(format!(
+                    "{} is defined for fp16 only (reduce_f16)",
+                    node.op.name()
+                ));
+            }
+            let x = req(ins, 0)?;
+            let axes = match ins.get(1).copied().flatten() {
+                Some(a) => a
+                    .data()
+                    .to_i64_vec()
+                    .ok_or("Reduce axes are not integers")?,
+                None => Vec::new(),
+            };
+            let mask = reduce_mask(x.rank(), &axes, r.noop_with_empty_axes)?;
+            let kind = match r.op {
+                gapc_ir::ReduceOp::Sum => ReduceKind::Sum,
+                gapc_ir::ReduceOp::Mean => ReduceKind::Mean,
+                gapc_ir::ReduceOp::Max => ReduceKind::Max,
+            };
+            let y = reduce_f16(&f16_vec(x)?, x.dims(), &mask, kind).map_err(|e| e.to_string())?;
+            Ok(vec![tensor(od.to_vec(), Data::F16(y))?])
         }
         Op::PatchCorr { radius } => patch_corr(p, *radius, ins, od),
         Op::LayerNorm { axis, epsilon } => {

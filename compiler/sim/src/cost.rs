@@ -37,10 +37,21 @@ pub const NORM_F16: InstrMix = InstrMix { int: 6.0, fp: 6.0 };
 /// fp16 elementwise binary/unary op (add, mul, relu, ...), 2-lane SIMD:
 /// per pair 2 loads + 1 store and 1 vector FPU op.
 pub const ELEMWISE_F16: InstrMix = InstrMix { int: 1.5, fp: 0.5 };
+/// One step of the broadcast odometer (`gapc_bcast_step`): 2 offset adds,
+/// index increment, compare + branch.
+pub const BCAST_STEP_INSTR: f64 = 5.0;
 /// fp16 binary op with general broadcasting (`gapc_elementwise_bcast_f16`),
-/// scalar: 2 loads + 1 store, 1 FPU op, and the odometer step (2 offset
-/// adds, index increment, compare + branch).
-pub const ELEMWISE_BCAST_F16: InstrMix = InstrMix { int: 8.0, fp: 1.0 };
+/// scalar: 2 loads + 1 store and 1 FPU op, plus the odometer step.
+pub const ELEMWISE_BCAST_F16: InstrMix = InstrMix {
+    int: 3.0 + BCAST_STEP_INSTR,
+    fp: 1.0,
+};
+/// fp16 Reduce per input element (`gapc_reduce_f16`): 1 load, 1 f32 add
+/// (max: compare + move), the odometer step over the reduced dims.
+pub const REDUCE_F16: InstrMix = InstrMix {
+    int: 1.0 + BCAST_STEP_INSTR,
+    fp: 1.0,
+};
 /// Division / reciprocal (bit-trick seed + 3 Newton steps, then a multiply).
 pub const DIV_F16: InstrMix = InstrMix { int: 5.0, fp: 7.0 };
 /// Square root via rsqrt seed + 3 Newton steps.
@@ -140,6 +151,17 @@ fn general_broadcast(k: &Kernel, commutes: bool) -> bool {
     !flat
 }
 
+/// Whether an int8 add reads an operand of another shape than its output
+/// (the broadcasting `gapc_add_i8_bcast_kernel`).
+fn int8_broadcast(k: &Kernel) -> bool {
+    let Some(y) = first(k, OperandRole::Output(0)) else {
+        return false;
+    };
+    k.operands
+        .iter()
+        .any(|o| matches!(o.role, OperandRole::Input(_)) && o.elements() != y.elements())
+}
+
 /// Ops whose elementwise kernel is exp-based (charged like a softmax element).
 fn is_exp_like(op: &str) -> bool {
     matches!(op, "Exp" | "Sigmoid" | "Tanh" | "Softmax")
@@ -187,6 +209,10 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 cores,
             )
         }
+        KernelKind::ClusterAddInt8 if int8_broadcast(k) => per_core(
+            out as f64 * (i8c.add_cycles_per_elem + BCAST_STEP_INSTR),
+            cores,
+        ),
         KernelKind::ClusterAddInt8 | KernelKind::ClusterElementwiseInt8 => {
             per_core(out as f64 * i8c.add_cycles_per_elem, cores)
         }
@@ -205,6 +231,10 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
             mix_cycles(t, out, NORM_F16, cores) + per_core(rows as f64 * ROW_RECIP_FP, cores)
         }
         KernelKind::ClusterSoftmaxF16 => softmax_cycles(t, out, cores),
+        KernelKind::ClusterElementwiseF16 if op.starts_with("Reduce") => {
+            let ins = elems_of(k, |r| r == OperandRole::Input(0));
+            mix_cycles(t, ins, REDUCE_F16, cores)
+        }
         KernelKind::ClusterElementwiseF16 => {
             if is_exp_like(op) {
                 softmax_cycles(t, out, cores)
