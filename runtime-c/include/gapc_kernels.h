@@ -327,6 +327,16 @@ typedef struct {
 } gapc_softmax_f16_args_t;
 void gapc_softmax_f16_kernel(void *args); /* splits rows */
 
+/* Softmax along a non-last axis: x is [outer][n][inner], each of the
+ * outer*inner columns of n elements at stride inner is one softmax_f16 row
+ * (same operation order as gapc_softmax_f16). Splits columns; y may alias x. */
+typedef struct {
+    const gapc_f16_t *x;
+    gapc_f16_t *y;
+    uint32_t outer, n, inner;
+} gapc_softmax_axis_f16_args_t;
+void gapc_softmax_axis_f16_kernel(void *args);
+
 typedef struct {
     const gapc_f16_t *x; /* [m][k] */
     const gapc_f16_t *w; /* [n][k] */

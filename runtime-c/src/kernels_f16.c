@@ -44,6 +44,37 @@ void gapc_softmax_f16_kernel(void *args)
     }
 }
 
+void gapc_softmax_axis_f16_kernel(void *args)
+{
+    const gapc_softmax_axis_f16_args_t *a = (const gapc_softmax_axis_f16_args_t *)args;
+    if (a->n == 0 || a->inner == 0) {
+        return;
+    }
+    uint32_t c0, c1;
+    gapc_core_split(a->outer * a->inner, &c0, &c1);
+    for (uint32_t c = c0; c < c1; c++) {
+        size_t base = (size_t)(c / a->inner) * a->n * a->inner + c % a->inner;
+        const gapc_f16_t *x = a->x + base;
+        gapc_f16_t *y = a->y + base;
+        size_t st = a->inner;
+        float m = gapc_f16_to_f32(x[0]);
+        for (uint32_t i = 1; i < a->n; i++) {
+            float v = gapc_f16_to_f32(x[i * st]);
+            if (v > m) {
+                m = v;
+            }
+        }
+        float s = 0.0f;
+        for (uint32_t i = 0; i < a->n; i++) {
+            s = s + gapc_exp_f32(gapc_f16_to_f32(x[i * st]) - m);
+        }
+        float inv = gapc_recip_f32(s);
+        for (uint32_t i = 0; i < a->n; i++) {
+            y[i * st] = gapc_f16_from_f32(gapc_exp_f32(gapc_f16_to_f32(x[i * st]) - m) * inv);
+        }
+    }
+}
+
 void gapc_fc_f16_kernel(void *args)
 {
     const gapc_fc_f16_args_t *a = (const gapc_fc_f16_args_t *)args;

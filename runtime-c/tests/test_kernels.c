@@ -467,6 +467,25 @@ TEST(reduce_f16_over_axes)
     }
 }
 
+/* Softmax over the middle axis of [2,3,4] equals gapc_softmax_f16 of each
+ * gathered column. */
+TEST(softmax_f16_over_an_inner_axis)
+{
+    gapc_f16_t x[24], y[24], col[3], want[3];
+    for (int i = 0; i < 24; i++) x[i] = h(0.5f * (float)((i * 7) % 11) - 2.0f);
+    gapc_softmax_axis_f16_args_t a = {x, y, 2, 3, 4};
+    pi_cl_team_fork(8, gapc_softmax_axis_f16_kernel, &a);
+    for (int o = 0; o < 2; o++)
+        for (int i = 0; i < 4; i++) {
+            for (int t = 0; t < 3; t++) col[t] = x[(o * 3 + t) * 4 + i];
+            CHECK(gapc_softmax_f16(col, 3, want) == 0);
+            for (int t = 0; t < 3; t++) CHECK_EQ_INT(y[(o * 3 + t) * 4 + i], want[t]);
+        }
+    /* In place on 3 cores gives the same bits. */
+    pi_cl_team_fork(3, gapc_softmax_axis_f16_kernel, &(gapc_softmax_axis_f16_args_t){x, x, 2, 3, 4});
+    for (int i = 0; i < 24; i++) CHECK_EQ_INT(x[i], y[i]);
+}
+
 TEST(elementwise_and_conversions)
 {
     gapc_f16_t a[4] = {h(1), h(2), h(0), h(-3)}, b[2] = {h(2), h(0.5f)}, y[4];
@@ -701,6 +720,7 @@ int main(void)
     RUN(bundle_adjust_runs_on_core0);
     RUN(elementwise_broadcast);
     RUN(reduce_f16_over_axes);
+    RUN(softmax_f16_over_an_inner_axis);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

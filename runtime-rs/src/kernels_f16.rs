@@ -140,6 +140,76 @@ pub fn softmax_f16_kernel(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Res
     Ok(())
 }
 
+/// Softmax along a non-last axis (runtime-c `gapc_softmax_axis_f16_args_t`):
+/// `x` is `[outer][n][inner]`; each column of `n` elements at stride `inner`
+/// is one softmax row.
+#[derive(Debug, Clone, Copy)]
+pub struct SoftmaxAxisF16<'a> {
+    pub x: Input<'a>,
+    pub outer: u32,
+    pub n: u32,
+    pub inner: u32,
+}
+
+/// One column of a `[outer][n][inner]` tensor as a [`crate::le::Seq16`].
+struct Column<'s> {
+    bytes: &'s [u8],
+    base: usize,
+    n: usize,
+    stride: usize,
+}
+
+impl crate::le::Seq16 for Column<'_> {
+    fn len16(&self) -> usize {
+        self.n
+    }
+    fn at16(&self, i: usize) -> u16 {
+        u16::load(self.bytes, self.base + i * self.stride).unwrap_or(0)
+    }
+}
+
+/// Softmax of every column; splits columns; may run in place.
+pub fn softmax_axis_f16_kernel(
+    a: &SoftmaxAxisF16<'_>,
+    y: &mut [u8],
+    split: Split,
+) -> Result<(), Error> {
+    const K: &str = "softmax_axis_f16_kernel";
+    let (outer, n, inner) = (a.outer as usize, a.n as usize, a.inner as usize);
+    let total = outer
+        .checked_mul(n)
+        .and_then(|v| v.checked_mul(inner))
+        .and_then(|v| v.checked_mul(2))
+        .ok_or(Error::Shape {
+            kernel: K,
+            what: "addresses overflow",
+        })?;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    if total == 0 {
+        return Ok(());
+    }
+    for c in split.range(outer * inner) {
+        let base = (c / inner) * n * inner + c % inner;
+        let stats = {
+            let bytes = a.x.bytes(y, 0..total);
+            softmax_stats(&Column {
+                bytes,
+                base,
+                n,
+                stride: inner,
+            })
+        };
+        let Some(s) = stats else { continue };
+        for t in 0..n {
+            let i = base + t * inner;
+            let v = softmax_apply(F16(a.x.at16(y, i)), &s);
+            put16(y, i, v.0);
+        }
+    }
+    Ok(())
+}
+
 // ------------------------------------------------------------------- fc ----
 
 /// f16 fully connected layer (runtime-c `gapc_fc_f16_args_t`).

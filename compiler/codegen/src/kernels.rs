@@ -786,16 +786,28 @@ fn map(
             if rows_cols(&y) != Some((rows, n)) || x.dtype != DType::F16 || y.dtype != DType::F16 {
                 return Err("softmax operands are not matching contiguous f16 rows".into());
             }
-            if let Some(Op::Softmax { axis, .. }) = op {
-                let rank = (x.shape.len()) as i64;
-                let ax = if *axis < 0 { *axis + rank } else { *axis };
-                if ax != rank - 1 {
-                    return Err(format!(
-                        "softmax over axis {axis} (the kernel takes the last)"
-                    ));
-                }
-            }
+            let Some(Op::Softmax { axis, legacy_2d }) = op else {
+                return Err(format!("{op_name} on the fp16 softmax kernel"));
+            };
+            let dims: Vec<usize> = x.shape.iter().map(|&d| d as usize).collect();
+            let (outer, an, inner) =
+                gapc_quant::reference::softmax_geometry(&dims, *axis, *legacy_2d)?;
             c.call = "fork";
+            if inner > 1 {
+                // A non-last axis: columns at stride `inner` (the tile holds
+                // the whole axis: the planner never splits it).
+                c.args_type = "gapc_softmax_axis_f16_args_t";
+                c.entry = "gapc_softmax_axis_f16_kernel";
+                c.fields = vec![
+                    ptr("x", "const gapc_f16_t", x.level, x.offset),
+                    ptr("y", "gapc_f16_t", y.level, y.offset),
+                    int("outer", outer as u64),
+                    int("n", an as u64),
+                    int("inner", inner as u64),
+                ];
+                return Ok(());
+            }
+            let (rows, n) = (outer as u64, an as u64);
             c.args_type = "gapc_softmax_f16_args_t";
             c.entry = "gapc_softmax_f16_kernel";
             c.fields = vec![

@@ -664,6 +664,23 @@ fn avgpool_i8(
     Ok(out)
 }
 
+/// `(outer, n, inner)` of a Softmax over `dims`: the axis of n elements at
+/// stride `inner`; pre-13 (`legacy_2d`) softmax flattens the axis and
+/// everything after it into one contiguous row (inner = 1).
+pub fn softmax_geometry(dims: &[usize], axis: i64, legacy_2d: bool) -> R<(usize, usize, usize)> {
+    let r = dims.len() as i64;
+    let ax = if axis < 0 { axis + r } else { axis };
+    if !(0..r).contains(&ax) {
+        return Err(format!("Softmax axis {axis} is out of range for rank {r}"));
+    }
+    let ax = ax as usize;
+    let outer = dims[..ax].iter().product();
+    if legacy_2d {
+        return Ok((outer, dims[ax..].iter().product(), 1));
+    }
+    Ok((outer, dims[ax], dims[ax + 1..].iter().product()))
+}
+
 /// Which dims of a rank-`rank` input a Reduce reduces: the `axes`
 /// (negative from the end), or with none every dim unless
 /// `noop_with_empty_axes` (ONNX).
@@ -874,20 +891,28 @@ fn float_node(
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
         }
-        Op::Softmax { axis, .. } => {
-            let x = req(ins, 0)?;
-            let r = x.rank() as i64;
-            let ax = if *axis < 0 { axis + r } else { *axis };
-            if p != Prec::Fp16 || ax != r - 1 {
-                return Err(
-                    "Softmax is defined for fp16 over the last axis only (softmax_f16)".into(),
-                );
+        Op::Softmax { axis, legacy_2d } => {
+            if p != Prec::Fp16 {
+                return Err("Softmax is defined for fp16 only (softmax_f16)".into());
             }
-            let row = *x.dims().last().unwrap_or(&1);
+            let x = req(ins, 0)?;
+            let (outer, n, inner) = softmax_geometry(x.dims(), *axis, *legacy_2d)?;
             let xv = f16_vec(x)?;
-            let mut out = Vec::with_capacity(xv.len());
-            for r in xv.chunks(row.max(1)) {
-                out.extend(softmax_f16(r).map_err(|e| e.to_string())?);
+            // softmax_f16 along the axis: the column of n elements at
+            // stride `inner` for every (outer, inner) position.
+            let mut out = vec![f16::ZERO; xv.len()];
+            for o in 0..outer {
+                for i in 0..inner {
+                    let at = |t: usize| (o * n + t) * inner + i;
+                    let col: Vec<f16> = (0..n).map(|t| xv[at(t)]).collect();
+                    for (t, v) in softmax_f16(&col)
+                        .map_err(|e| e.to_string())?
+                        .into_iter()
+                        .enumerate()
+                    {
+                        out[at(t)] = v;
+                    }
+                }
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
         }
