@@ -320,6 +320,19 @@ typedef struct {
 } gapc_instancenorm_f16_args_t;
 void gapc_instancenorm_f16_kernel(void *args); /* splits channels */
 
+/* Inference BatchNorm over channels-last f16 pixels (kernels::batchnorm_f16):
+ * per channel a = f32(scale)*rsqrt_f32(f32(var)+eps), b = f32(bias) -
+ * f32(mean)*a, then y = f16(f32(x)*a + b) (multiply, then add). Splits
+ * channels: each core computes its channels' a, b once. y may alias x. */
+typedef struct {
+    const gapc_f16_t *x; /* [pixels][channels] */
+    const gapc_f16_t *scale, *bias, *mean, *var; /* [channels] */
+    gapc_f16_t *y;
+    uint32_t pixels, channels;
+    float eps;
+} gapc_batchnorm_f16_args_t;
+void gapc_batchnorm_f16_kernel(void *args);
+
 typedef struct {
     const gapc_f16_t *x; /* [rows][n] */
     gapc_f16_t *y;       /* may alias x */

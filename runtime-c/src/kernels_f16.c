@@ -44,6 +44,22 @@ void gapc_softmax_f16_kernel(void *args)
     }
 }
 
+void gapc_batchnorm_f16_kernel(void *args)
+{
+    const gapc_batchnorm_f16_args_t *a = (const gapc_batchnorm_f16_args_t *)args;
+    uint32_t c0, c1;
+    gapc_core_split(a->channels, &c0, &c1);
+    for (uint32_t c = c0; c < c1; c++) {
+        float k = gapc_f16_to_f32(a->scale[c]) * gapc_rsqrt_f32(gapc_f16_to_f32(a->var[c]) + a->eps);
+        float b = gapc_f16_to_f32(a->bias[c]) - gapc_f16_to_f32(a->mean[c]) * k;
+        for (uint32_t p = 0; p < a->pixels; p++) {
+            size_t i = (size_t)p * a->channels + c;
+            float t = gapc_f16_to_f32(a->x[i]) * k;
+            a->y[i] = gapc_f16_from_f32(t + b);
+        }
+    }
+}
+
 void gapc_softmax_axis_f16_kernel(void *args)
 {
     const gapc_softmax_axis_f16_args_t *a = (const gapc_softmax_axis_f16_args_t *)args;

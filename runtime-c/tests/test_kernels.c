@@ -486,6 +486,24 @@ TEST(softmax_f16_over_an_inner_axis)
     for (int i = 0; i < 24; i++) CHECK_EQ_INT(x[i], y[i]);
 }
 
+/* BatchNorm [4 pixels][3 channels] against the contract written out. */
+TEST(batchnorm_f16_per_channel)
+{
+    gapc_f16_t x[12], y[12];
+    gapc_f16_t sc[3] = {h(1), h(0.5f), h(-2)}, bi[3] = {h(0), h(1), h(0.25f)};
+    gapc_f16_t mu[3] = {h(0.5f), h(-1), h(0)}, va[3] = {h(1), h(4), h(0.01f)};
+    for (int i = 0; i < 12; i++) x[i] = h(0.3f * (float)i - 1.0f);
+    gapc_batchnorm_f16_args_t a = {x, sc, bi, mu, va, y, 4, 3, 1e-5f};
+    pi_cl_team_fork(8, gapc_batchnorm_f16_kernel, &a);
+    for (int i = 0; i < 12; i++) {
+        int c = i % 3;
+        float k = gapc_f16_to_f32(sc[c]) * gapc_rsqrt_f32(gapc_f16_to_f32(va[c]) + 1e-5f);
+        float b = gapc_f16_to_f32(bi[c]) - gapc_f16_to_f32(mu[c]) * k;
+        CHECK_EQ_INT(y[i], gapc_f16_from_f32(gapc_f16_to_f32(x[i]) * k + b));
+    }
+    CHECK_EQ_INT(y[0], h(-1.5f)); /* (-1 - 0.5) * 1/sqrt(1) within f16 */
+}
+
 TEST(elementwise_and_conversions)
 {
     gapc_f16_t a[4] = {h(1), h(2), h(0), h(-3)}, b[2] = {h(2), h(0.5f)}, y[4];
@@ -721,6 +739,7 @@ int main(void)
     RUN(elementwise_broadcast);
     RUN(reduce_f16_over_axes);
     RUN(softmax_f16_over_an_inner_axis);
+    RUN(batchnorm_f16_per_channel);
     RUN(elementwise_and_conversions);
     RUN(tile_pipeline_through_dma_logs_jobs);
     return gapc_test_summary("test_kernels");

@@ -140,6 +140,49 @@ pub fn softmax_f16_kernel(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Res
     Ok(())
 }
 
+/// Inference BatchNorm over channels-last f16 pixels (runtime-c
+/// `gapc_batchnorm_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct BatchNormF16<'a> {
+    /// `[pixels][channels]` f16.
+    pub x: Input<'a>,
+    pub scale: &'a [u8],
+    pub bias: &'a [u8],
+    pub mean: &'a [u8],
+    pub var: &'a [u8],
+    pub pixels: u32,
+    pub channels: u32,
+    pub eps: f32,
+}
+
+/// `a = scale·rsqrt(var + eps)`, `b = bias − mean·a`, `y = f16(x·a + b)`
+/// (multiply, then add); splits channels; may run in place.
+pub fn batchnorm_f16_kernel(a: &BatchNormF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "batchnorm_f16_kernel";
+    let total = rows_bytes(K, a.pixels, a.channels)?;
+    let c = a.channels as usize;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    for (what, p) in [
+        ("scale", a.scale),
+        ("bias", a.bias),
+        ("mean", a.mean),
+        ("var", a.var),
+    ] {
+        check::operand(K, what, 2 * c, p.len())?;
+    }
+    for ch in split.range(c) {
+        let k = f16_to_f32(f16_at(a.scale, ch)) * rsqrt_f32(f16_to_f32(f16_at(a.var, ch)) + a.eps);
+        let b = f16_to_f32(f16_at(a.bias, ch)) - f16_to_f32(f16_at(a.mean, ch)) * k;
+        for p in 0..a.pixels as usize {
+            let i = p * c + ch;
+            let t = f16_to_f32(F16(a.x.at16(y, i))) * k;
+            put16(y, i, f16_from_f32(t + b).0);
+        }
+    }
+    Ok(())
+}
+
 /// Softmax along a non-last axis (runtime-c `gapc_softmax_axis_f16_args_t`):
 /// `x` is `[outer][n][inner]`; each column of `n` elements at stride `inner`
 /// is one softmax row.

@@ -47,10 +47,11 @@ pub mod prelude {
     pub use crate::datamove::{copy_nd, CopyNd};
     pub use crate::error::{Error, Level};
     pub use crate::kernels_f16::{
-        elementwise_bcast_f16, elementwise_f16, fc_f16_kernel, gather_rows, layernorm_f16_kernel,
-        patchcorr_f16, reduce_f16, scatter_f16, softmax_axis_f16_kernel, softmax_f16_kernel,
-        Elementwise, ElementwiseBcast, EwOp, FcF16, FloatType, Gather, Input, LayerNormF16,
-        PatchCorrF16, ReduceF16, ReduceKind, ScatterF16, ScatterKind, SoftmaxAxisF16, SoftmaxF16,
+        batchnorm_f16_kernel, elementwise_bcast_f16, elementwise_f16, fc_f16_kernel, gather_rows,
+        layernorm_f16_kernel, patchcorr_f16, reduce_f16, scatter_f16, softmax_axis_f16_kernel,
+        softmax_f16_kernel, BatchNormF16, Elementwise, ElementwiseBcast, EwOp, FcF16, FloatType,
+        Gather, Input, LayerNormF16, PatchCorrF16, ReduceF16, ReduceKind, ScatterF16, ScatterKind,
+        SoftmaxAxisF16, SoftmaxF16,
     };
     pub use crate::kernels_i8::{
         add_i8_bcast_kernel, add_i8_kernel, concat_i8, conv_i8, fc_i8, lut_i8, pool_i8, AddI8,

@@ -817,6 +817,44 @@ fn map(
                 int("n", n),
             ];
         }
+        KernelKind::ClusterNormF16 if matches!(op, Some(Op::BatchNorm { .. })) => {
+            let Some(Op::BatchNorm { epsilon, .. }) = op else {
+                return Err(format!("{op_name} on the fp16 BatchNorm kernel"));
+            };
+            let x = need(OperandRole::Input(0))?;
+            let y = need(OperandRole::Output(0))?;
+            let (pixels, ch) = rows_cols(&x).ok_or("input is not contiguous")?;
+            if rows_cols(&y) != Some((pixels, ch)) {
+                return Err("BatchNorm output tile differs from its input tile".into());
+            }
+            let mut ps = Vec::new();
+            for i in 1..5 {
+                let o = need(OperandRole::Input(i))?;
+                if o.dtype != DType::F16 || o.shape.iter().product::<u64>() != ch {
+                    return Err(
+                        "BatchNorm parameters are not f16 vectors of the tile's channels".into(),
+                    );
+                }
+                ps.push(o);
+            }
+            if x.dtype != DType::F16 || y.dtype != DType::F16 {
+                return Err("BatchNorm operands are not f16".into());
+            }
+            c.call = "fork";
+            c.args_type = "gapc_batchnorm_f16_args_t";
+            c.entry = "gapc_batchnorm_f16_kernel";
+            c.fields = vec![ptr("x", "const gapc_f16_t", x.level, x.offset)];
+            for (name, o) in ["scale", "bias", "mean", "var"].into_iter().zip(&ps) {
+                c.fields
+                    .push(ptr(name, "const gapc_f16_t", o.level, o.offset));
+            }
+            c.fields.extend([
+                ptr("y", "gapc_f16_t", y.level, y.offset),
+                int("pixels", pixels),
+                int("channels", ch),
+                f32_bits("eps", *epsilon),
+            ]);
+        }
         KernelKind::ClusterNormF16 => {
             let Some(Op::InstanceNorm { epsilon, .. }) = op else {
                 return Err(format!("{op_name} on the fp16 norm kernel"));

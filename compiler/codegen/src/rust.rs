@@ -648,6 +648,7 @@ fn translate(
         "gapc_add_i8_bcast_args_t" => ("AddI8Bcast", "add_i8_bcast_kernel", "out"),
         "gapc_convert_args_t" => ("Convert", "convert", "y"),
         "gapc_softmax_f16_args_t" => ("SoftmaxF16", "softmax_f16_kernel", "y"),
+        "gapc_batchnorm_f16_args_t" => ("BatchNormF16", "batchnorm_f16_kernel", "y"),
         "gapc_softmax_axis_f16_args_t" => ("SoftmaxAxisF16", "softmax_axis_f16_kernel", "y"),
         "gapc_instancenorm_f16_args_t" => ("InstanceNormF16", "instancenorm_f16", "y"),
         "gapc_elementwise_args_t" if get("op").is_some_and(|f| f.value == "GAPC_EW_RELU") => {
@@ -878,6 +879,14 @@ fn translate(
         "SoftmaxF16" => {
             fields.push(input("x", slot("x", true)?));
             ints(&["rows", "n"], &mut fields)?;
+        }
+        "BatchNormF16" => {
+            fields.push(input("x", slot("x", true)?));
+            for n in ["scale", "bias", "mean", "var"] {
+                fields.push(slice(n, must(slot(n, false)?, n)?));
+            }
+            ints(&["pixels", "channels"], &mut fields)?;
+            fields.push(field("eps", "f32", val("eps")?));
         }
         "SoftmaxAxisF16" => {
             fields.push(input("x", slot("x", true)?));

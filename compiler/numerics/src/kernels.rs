@@ -205,6 +205,53 @@ pub fn reduce_f16(
         .collect())
 }
 
+/// Inference BatchNorm over channels-last f16 data (`x` is `[pixels][C]`):
+///
+/// ```text
+/// a_c = f32(scale_c) · rsqrt_f32(f32(var_c) + eps)
+/// b_c = f32(bias_c) − f32(mean_c) · a_c
+/// y   = f16(f32(x) · a_c + b_c)          (multiply, then add: two f32 roundings)
+/// ```
+pub fn batchnorm_f16(x: &[f16], params: [&[f16]; 4], eps: f32) -> Result<Vec<f16>, NumericsError> {
+    let [scale, bias, mean, var] = params;
+    let c = scale.len();
+    if c == 0 {
+        return Err(NumericsError::Empty {
+            what: "BatchNorm channels",
+        });
+    }
+    for (what, p) in [
+        ("BatchNorm bias", bias),
+        ("BatchNorm mean", mean),
+        ("BatchNorm var", var),
+    ] {
+        if p.len() != c {
+            return Err(NumericsError::LengthMismatch {
+                what,
+                got: p.len(),
+                expected: c,
+            });
+        }
+    }
+    if x.len() % c != 0 {
+        return Err(NumericsError::LengthMismatch {
+            what: "BatchNorm input (a multiple of the channels)",
+            got: x.len(),
+            expected: c,
+        });
+    }
+    let a: Vec<f32> = (0..c)
+        .map(|i| f16_to_f32(scale[i]) * rsqrt_f32(f16_to_f32(var[i]) + eps))
+        .collect();
+    let b: Vec<f32> = (0..c)
+        .map(|i| f16_to_f32(bias[i]) - f16_to_f32(mean[i]) * a[i])
+        .collect();
+    Ok(x.iter()
+        .enumerate()
+        .map(|(i, &v)| f16_from_f32(f16_to_f32(v) * a[i % c] + b[i % c]))
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -28,7 +28,7 @@ use gapc_numerics::float::{
     bf16_from_f32, bf16_to_f32, dequantize_bf16, dequantize_f16, f16_from_f32, f16_to_f32,
 };
 use gapc_numerics::int8::requantize;
-use gapc_numerics::kernels::{layernorm_f16, reduce_f16, softmax_f16, ReduceKind};
+use gapc_numerics::kernels::{batchnorm_f16, layernorm_f16, reduce_f16, softmax_f16, ReduceKind};
 
 type R<T> = Result<T, String>;
 
@@ -858,6 +858,19 @@ fn float_node(
                 out.extend(layernorm_f16(r, &gamma, &beta, *epsilon).map_err(|e| e.to_string())?);
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+        }
+        Op::BatchNorm { epsilon, layout } => {
+            let x = req(ins, 0)?;
+            // Channels last: NHWC, or [N, C] whatever the layout.
+            if p != Prec::Fp16 || (*layout != Layout::Nhwc && x.rank() != 2) {
+                return Err(
+                    "BatchNorm is defined for fp16 channels-last only (batchnorm_f16)".into(),
+                );
+            }
+            let ps: Vec<Vec<f16>> = (1..5).map(|i| f16_vec(req(ins, i)?)).collect::<R<_>>()?;
+            let y = batchnorm_f16(&f16_vec(x)?, [&ps[0], &ps[1], &ps[2], &ps[3]], *epsilon)
+                .map_err(|e| e.to_string())?;
+            Ok(vec![tensor(od.to_vec(), Data::F16(y))?])
         }
         Op::InstanceNorm { epsilon, layout } => {
             if p != Prec::Fp16 || *layout != Layout::Nhwc {

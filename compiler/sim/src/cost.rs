@@ -52,6 +52,9 @@ pub const REDUCE_F16: InstrMix = InstrMix {
     int: 1.0 + BCAST_STEP_INSTR,
     fp: 1.0,
 };
+/// Inference BatchNorm per element (`gapc_batchnorm_f16_kernel`), scalar:
+/// load + store + address, f32 multiply then add.
+pub const BATCHNORM_F16: InstrMix = InstrMix { int: 3.0, fp: 2.0 };
 /// Division / reciprocal (bit-trick seed + 3 Newton steps, then a multiply).
 pub const DIV_F16: InstrMix = InstrMix { int: 5.0, fp: 7.0 };
 /// Square root via rsqrt seed + 3 Newton steps.
@@ -225,6 +228,10 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
             } else {
                 mix_cycles(t, k.macs, InstrMix { int: 1.0, fp: 1.0 }, cores)
             }
+        }
+        KernelKind::ClusterNormF16 if op == "BatchNormalization" => {
+            // Per channel one rsqrt (a, b), then per element a multiply-add.
+            mix_cycles(t, out, BATCHNORM_F16, cores) + mix_cycles(t, cout, SQRT_F16, cores)
         }
         KernelKind::ClusterNormF16 | KernelKind::ClusterLayerNormF16 => {
             let rows = pixels;
