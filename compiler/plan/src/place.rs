@@ -225,6 +225,11 @@ pub fn place(
                 let k = *in_dims(g, n, 0).last().unwrap_or(&0);
                 let nout = *out.last().unwrap_or(&0);
                 let rows: u64 = out.iter().rev().skip(1).product();
+                if rows > 1 {
+                    // One NE16 linear job computes one input row; the
+                    // emitted code does not loop jobs over rows.
+                    return Err(format!("{rows} rows: NE16 linear jobs take one row"));
+                }
                 let cyc = target
                     .ne16_conv_cycles(
                         Ne16Mode::Linear,
