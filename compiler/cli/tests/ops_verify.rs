@@ -23,6 +23,14 @@ const CASES: &[&str] = &[
     "sigmoid",
     "tanh",
     "exp",
+    "sqrt",
+    "pow_scalar_exponent",
+    "pow_sqrt_exponent",
+    // broadcasting binary ops (fp16 and int8): per-channel, both sides, scalar left
+    "mul_channel_broadcast",
+    "add_both_broadcast",
+    "div_broadcast",
+    "sub_scalar_left",
     // convolutions and pools
     "conv_3x3_pad1_bias",
     "conv_1x1",
@@ -37,13 +45,22 @@ const CASES: &[&str] = &[
     "avgpool_pads_include_pad",
     "globalavgpool",
     "reducemean_attr_op11",
+    "reducesum_attr_op11",
+    "reducemax_input_op18",
+    "reducemean_input_op18_keepdims0",
+    "reducesum_no_axes_reduce_all",
     // fp16 norms and softmax
     "layernorm_axis_last",
     "softmax_op13_default",
+    "softmax_op13_axis1_3d",
+    "softmax_op11_default_axis",
+    "batchnorm_default_eps",
+    "batchnorm_2d_input",
     // data movement
     "transpose_nchw_to_nhwc",
     "expand_broadcast",
     "gemm_alpha_beta_scalar_c",
+    "gemm_transB_bias_vector",
     // outputs that are views of inputs, inputs themselves, or constants
     "flatten_axis1",
     "reshape_minus1",

@@ -3,14 +3,16 @@
 //! - `MatMul(A, W)` with `W` a constant [K, N] and A of rank >= 2 →
 //!   `FC(A, Wᵀ)`; a following `Add` of a constant bias ([N], or [1..,N]) that
 //!   is the MatMul's only reader becomes the FC bias.
-//! - `Gemm(A, B, C?)` with A 2-D, `transA = 0`, B constant, C absent or a
-//!   constant of [N]/[1,N]/scalar → `FC(A, alpha·op(B)ᵀ, beta·C)`.
+//! - `Gemm(A, B, C?)` with A 2-D, B constant, C absent or a constant of
+//!   [N]/[1,N]/scalar → `FC(op(A), alpha·op(B)ᵀ, beta·C)`; a constant C of
+//!   [M, N] or [M, 1] → `Add(FC(op(A), alpha·op(B)ᵀ), beta·C)`; transA puts
+//!   a `Transpose` of A before the FC.
 //!
-//! MatMul of two activations, and Gemm with a full [M, N] C, stay as they are.
+//! MatMul/Gemm of two activations stay as they are.
 
 use crate::util::{const_f64, dims_of, f32_const, is_f32, sole_user, transpose_tensor};
 use crate::PassError;
-use gapc_ir::{Activation, BinaryOp, Graph, NodeId, Op, Tensor, ValueId};
+use gapc_ir::{Activation, BinaryOp, DType, Graph, NodeId, Op, Shape, Tensor, TensorType, ValueId};
 
 pub const NAME: &str = "fuse_fc";
 
@@ -21,7 +23,7 @@ pub fn run(g: &mut Graph) -> Result<(), PassError> {
         }
         match g.node(n).op.clone() {
             Op::MatMul => fuse_matmul(g, n),
-            Op::Gemm(a) if !a.trans_a => fuse_gemm(g, n, a.alpha as f64, a.beta as f64, a.trans_b),
+            Op::Gemm(a) => fuse_gemm(g, n, a.alpha as f64, a.beta as f64, a.trans_a, a.trans_b),
             _ => {}
         }
     }
@@ -91,13 +93,16 @@ fn fuse_matmul(g: &mut Graph, n: NodeId) {
     replace_with_fc(g, n, replaced, a, wv, bv, out);
 }
 
-fn fuse_gemm(g: &mut Graph, n: NodeId, alpha: f64, beta: f64, trans_b: bool) {
+fn fuse_gemm(g: &mut Graph, n: NodeId, alpha: f64, beta: f64, trans_a: bool, trans_b: bool) {
     let node = g.node(n);
     let (Some(a), Some(b), c, y) = (node.input(0), node.input(1), node.input(2), node.outputs[0])
     else {
         return;
     };
-    if dims_of(g, a).is_none_or(|d| d.len() != 2) || !is_f32(g, b) {
+    let Some(ad) = dims_of(g, a).filter(|d| d.len() == 2) else {
+        return;
+    };
+    if !is_f32(g, b) || g.const_data(b).is_none() {
         return;
     }
     let Some(bt) = g.const_data(b).filter(|t| t.rank() == 2) else {
@@ -110,20 +115,92 @@ fn fuse_gemm(g: &mut Graph, n: NodeId, alpha: f64, beta: f64, trans_b: bool) {
         transpose_tensor(bt, &[1, 0])
     };
     let nout = bt.dims()[0];
-    let bias = match c {
-        Some(_) if beta == 0.0 => None,
+    let m = if trans_a { ad[1] } else { ad[0] };
+    // C of [N]/[1,N]/scalar is the FC bias; a constant C of another shape
+    // that broadcasts to [M, N] ([M, 1], [M, N]) is added after the FC.
+    let (bias, add_c) = match c {
+        Some(_) if beta == 0.0 => (None, None),
         Some(cv) => match bias_values(g, cv, nout) {
-            Some(v) => Some(v.iter().map(|x| x * beta).collect::<Vec<_>>()),
-            None => return,
+            Some(v) => (Some(v.iter().map(|x| x * beta).collect::<Vec<_>>()), None),
+            None => match c_addend(g, cv, m, nout) {
+                Some((dims, v)) => (
+                    None,
+                    Some((dims, v.iter().map(|x| x * beta).collect::<Vec<f64>>())),
+                ),
+                None => return,
+            },
         },
-        None => None,
+        None => (None, None),
     };
     let Some(wdata) = bt.as_f32() else { return };
     let scaled: Vec<f64> = wdata.iter().map(|&w| w as f64 * alpha).collect();
     let name = g.node(n).name.clone();
     let wv = f32_const(g, &format!("{name}.weight_nk"), bt.dims().to_vec(), &scaled);
     let bv = bias.map(|bv| f32_const(g, &format!("{name}.bias"), vec![nout], &bv));
-    replace_with_fc(g, n, n, a, wv, bv, y);
+    let ty = |dims: &[usize]| TensorType {
+        dtype: DType::F32,
+        shape: Shape::known(dims),
+    };
+    // transA: the FC reads Aᵀ, a Transpose of A placed before it.
+    let x = if trans_a {
+        let at = g.add_value(g.fresh_name(&format!("{name}.a_t")), ty(&[ad[1], ad[0]]));
+        g.insert_node_before(
+            n,
+            format!("{name}/transpose_a"),
+            Op::Transpose {
+                perm: Some(vec![1, 0]),
+            },
+            vec![Some(a)],
+            vec![at],
+        );
+        at
+    } else {
+        a
+    };
+    match add_c {
+        None => replace_with_fc(g, n, n, x, wv, bv, y),
+        Some((dims, v)) => {
+            let acc = g.add_value(g.fresh_name(&format!("{name}.ab")), ty(&[m, nout]));
+            let cv = f32_const(g, &format!("{name}.c"), dims, &v);
+            let add = g.insert_node_before(
+                n,
+                format!("{name}/add_c"),
+                Op::Binary(BinaryOp::Add),
+                vec![Some(acc), Some(cv)],
+                vec![y],
+            );
+            // The FC goes before the Add that reads it.
+            g.insert_node_before(
+                add,
+                name,
+                Op::FullyConnected {
+                    activation: Activation::None,
+                },
+                vec![Some(x), Some(wv), None],
+                vec![acc],
+            );
+            g.remove_node(n);
+        }
+    }
+}
+
+/// A constant C that broadcasts to `[m, n]` but is not a per-column bias:
+/// its dims (rank 2) and values.
+fn c_addend(g: &Graph, v: ValueId, m: usize, n: usize) -> Option<(Vec<usize>, Vec<f64>)> {
+    if !is_f32(g, v) {
+        return None;
+    }
+    let d = dims_of(g, v)?;
+    let d2 = match d.as_slice() {
+        [r, c] => [*r, *c],
+        [c] => [1, *c],
+        _ => return None,
+    };
+    let fits = |got: usize, want: usize| got == want || got == 1;
+    if !fits(d2[0], m) || !fits(d2[1], n) {
+        return None;
+    }
+    Some((d2.to_vec(), const_f64(g, v)?))
 }
 
 /// Replaces `first..=last` (the MatMul/Gemm and maybe its bias Add) by one
@@ -214,28 +291,56 @@ mod tests {
     }
 
     #[test]
-    fn gemm_with_full_c_or_trans_a_stays() {
+    fn gemm_with_full_c_or_trans_a_becomes_fc_with_add_or_transpose() {
+        // (transA, C dims): a full C and an [M, 1] C are added after the FC;
+        // transA transposes A first. check_pass compares the interpreter's
+        // outputs before and after.
+        for (trans_a, cdims, adds) in [
+            (false, Some(vec![2, 3]), 1),
+            (true, Some(vec![2, 1]), 1),
+            (true, Some(vec![1, 3]), 0),
+            (true, None, 0),
+        ] {
+            let mut g = Graph::new("t");
+            let a = input(&mut g, "a", if trans_a { &[4, 2] } else { &[2, 4] });
+            let b = g.add_const("b", rand_tensor(&[4, 3], 1));
+            let c = cdims.map(|d| g.add_const("c", rand_tensor(&d, 2)));
+            let gemm = GemmAttrs {
+                alpha: 0.5,
+                beta: 2.0,
+                trans_a,
+                trans_b: false,
+            };
+            let y = g.add(Op::Gemm(gemm), &[Some(a), Some(b), c]);
+            g.outputs.push(y);
+            crate::infer_shapes::run(&mut g).unwrap();
+            let after = check_pass(&g, |g| run(g).unwrap());
+            let text = gapc_ir::print_graph(&after);
+            assert_eq!(count_ops(&after, "Gemm"), 0, "{text}");
+            assert_eq!(count_ops(&after, "FullyConnected"), 1, "{text}");
+            assert_eq!(count_ops(&after, "Add"), adds, "{text}");
+            assert_eq!(
+                count_ops(&after, "Transpose"),
+                usize::from(trans_a),
+                "{text}"
+            );
+        }
+    }
+
+    #[test]
+    fn gemm_of_two_activations_stays() {
         let mut g = Graph::new("t");
         let a = input(&mut g, "a", &[2, 4]);
-        let b = g.add_const("b", rand_tensor(&[4, 3], 1));
-        let c = g.add_const("c", rand_tensor(&[2, 3], 2));
+        let b = input(&mut g, "b", &[4, 3]);
         let gemm = GemmAttrs {
             alpha: 1.0,
             beta: 1.0,
             trans_a: false,
             trans_b: false,
         };
-        g.add(Op::Gemm(gemm.clone()), &[Some(a), Some(b), Some(c)]);
-        let at = input(&mut g, "at", &[4, 2]);
-        g.add(
-            Op::Gemm(GemmAttrs {
-                trans_a: true,
-                ..gemm
-            }),
-            &[Some(at), Some(b), None],
-        );
+        g.add(Op::Gemm(gemm), &[Some(a), Some(b), None]);
         crate::infer_shapes::run(&mut g).unwrap();
         run(&mut g).unwrap();
-        assert_eq!(count_ops(&g, "Gemm"), 2);
+        assert_eq!(count_ops(&g, "Gemm"), 1);
     }
 }

@@ -8,7 +8,10 @@
 //! round (= `add_f16` …); division is `f(f32(a)·recip_f32(f32(b)))`;
 //! sigmoid/exp/tanh are `sigmoid_f16` …; LayerNorm/InstanceNorm use
 //! `layernorm_f16` per row (per channel for InstanceNorm); softmax uses
-//! `softmax_f16` over the last axis; FC/Conv/MatMul accumulate in f32 in
+//! `softmax_f16` along its axis (columns at a stride for a non-last axis);
+//! ReduceSum/Mean/Max use `reduce_f16`, BatchNorm `batchnorm_f16`; Sqrt is
+//! `x·rsqrt_f32(x)`, Pow a constant 2 or 0.5 only ([`pow_kernel`]); binary
+//! ops broadcast as numpy does; FC/Conv/MatMul accumulate in f32 in
 //! index order (`dot_f16` order: kh, kw, ci) and round once after the bias;
 //! ScatterElements(add) accumulates with a storage rounding per update in
 //! index order. Data movement, max and comparisons are exact, so they run on
