@@ -44,6 +44,53 @@ void gapc_softmax_f16_kernel(void *args)
     }
 }
 
+void gapc_batchnorm_f16_kernel(void *args)
+{
+    const gapc_batchnorm_f16_args_t *a = (const gapc_batchnorm_f16_args_t *)args;
+    uint32_t c0, c1;
+    gapc_core_split(a->channels, &c0, &c1);
+    for (uint32_t c = c0; c < c1; c++) {
+        float k = gapc_f16_to_f32(a->scale[c]) * gapc_rsqrt_f32(gapc_f16_to_f32(a->var[c]) + a->eps);
+        float b = gapc_f16_to_f32(a->bias[c]) - gapc_f16_to_f32(a->mean[c]) * k;
+        for (uint32_t p = 0; p < a->pixels; p++) {
+            size_t i = (size_t)p * a->channels + c;
+            float t = gapc_f16_to_f32(a->x[i]) * k;
+            a->y[i] = gapc_f16_from_f32(t + b);
+        }
+    }
+}
+
+void gapc_softmax_axis_f16_kernel(void *args)
+{
+    const gapc_softmax_axis_f16_args_t *a = (const gapc_softmax_axis_f16_args_t *)args;
+    if (a->n == 0 || a->inner == 0) {
+        return;
+    }
+    uint32_t c0, c1;
+    gapc_core_split(a->outer * a->inner, &c0, &c1);
+    for (uint32_t c = c0; c < c1; c++) {
+        size_t base = (size_t)(c / a->inner) * a->n * a->inner + c % a->inner;
+        const gapc_f16_t *x = a->x + base;
+        gapc_f16_t *y = a->y + base;
+        size_t st = a->inner;
+        float m = gapc_f16_to_f32(x[0]);
+        for (uint32_t i = 1; i < a->n; i++) {
+            float v = gapc_f16_to_f32(x[i * st]);
+            if (v > m) {
+                m = v;
+            }
+        }
+        float s = 0.0f;
+        for (uint32_t i = 0; i < a->n; i++) {
+            s = s + gapc_exp_f32(gapc_f16_to_f32(x[i * st]) - m);
+        }
+        float inv = gapc_recip_f32(s);
+        for (uint32_t i = 0; i < a->n; i++) {
+            y[i * st] = gapc_f16_from_f32(gapc_exp_f32(gapc_f16_to_f32(x[i * st]) - m) * inv);
+        }
+    }
+}
+
 void gapc_fc_f16_kernel(void *args)
 {
     const gapc_fc_f16_args_t *a = (const gapc_fc_f16_args_t *)args;
@@ -217,6 +264,13 @@ void gapc_scatter_elements_f16(void *args)
     }
 }
 
+/* sqrt as x * rsqrt(x) in f32 (the reference's definition): +-0 stays, a
+ * negative x gives rsqrt's NaN. */
+static float ew_sqrt(float x)
+{
+    return x == 0.0f ? x : x * gapc_rsqrt_f32(x);
+}
+
 static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
 {
     switch (op) {
@@ -230,6 +284,11 @@ static uint16_t ew_f16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_RSQRT: return gapc_rsqrt_f16(x);
     case GAPC_EW_RECIP: return gapc_recip_f16(x);
     case GAPC_EW_RELU: return gapc_f16_to_f32(x) > 0.0f ? x : 0;
+    case GAPC_EW_SQRT: return gapc_f16_from_f32(ew_sqrt(gapc_f16_to_f32(x)));
+    case GAPC_EW_SQUARE: {
+        float f = gapc_f16_to_f32(x);
+        return gapc_f16_from_f32(f * f);
+    }
     }
     return GAPC_F16_CANONICAL_NAN;
 }
@@ -247,6 +306,11 @@ static uint16_t ew_bf16(gapc_ew_op_t op, uint16_t x, uint16_t b)
     case GAPC_EW_RSQRT: return gapc_rsqrt_bf16(x);
     case GAPC_EW_RECIP: return gapc_recip_bf16(x);
     case GAPC_EW_RELU: return gapc_bf16_to_f32(x) > 0.0f ? x : 0;
+    case GAPC_EW_SQRT: return gapc_bf16_from_f32(ew_sqrt(gapc_bf16_to_f32(x)));
+    case GAPC_EW_SQUARE: {
+        float f = gapc_bf16_to_f32(x);
+        return gapc_bf16_from_f32(f * f);
+    }
     }
     return GAPC_BF16_CANONICAL_NAN;
 }
@@ -260,6 +324,88 @@ void gapc_elementwise_f16(void *args)
     for (uint32_t i = i0; i < i1; i++) {
         uint16_t b = binary ? a->b[a->b_len ? i % a->b_len : i] : 0;
         a->y[i] = a->type == GAPC_FT_BF16 ? ew_bf16(a->op, a->a[i], b) : ew_f16(a->op, a->a[i], b);
+    }
+}
+
+void gapc_elementwise_bcast_f16(void *args)
+{
+    const gapc_elementwise_bcast_args_t *a = (const gapc_elementwise_bcast_args_t *)args;
+    if (a->op > GAPC_EW_DIV) {
+        return;
+    }
+    uint32_t i0, i1;
+    gapc_core_split(gapc_bcast_elems(&a->bc), &i0, &i1);
+    if (i0 >= i1) {
+        return;
+    }
+    gapc_bcast_walk_t w;
+    gapc_bcast_start(&a->bc, i0, &w);
+    for (uint32_t i = i0; i < i1; i++) {
+        uint16_t x = a->a[w.ao], b = a->b[w.bo];
+        a->y[i] = a->type == GAPC_FT_BF16 ? ew_bf16(a->op, x, b) : ew_f16(a->op, x, b);
+        gapc_bcast_step(&a->bc, &w);
+    }
+}
+
+void gapc_reduce_f16(void *args)
+{
+    const gapc_reduce_f16_args_t *a = (const gapc_reduce_f16_args_t *)args;
+    if (a->rank == 0 || a->rank > GAPC_EW_MAX_RANK) {
+        return;
+    }
+    uint32_t stride[GAPC_EW_MAX_RANK];
+    uint32_t outs = 1, n = 1, s = 1;
+    for (uint32_t d = a->rank; d-- > 0;) {
+        stride[d] = s;
+        s *= a->shape[d];
+        if (a->reduced & (1u << d)) {
+            n *= a->shape[d];
+        } else {
+            outs *= a->shape[d];
+        }
+    }
+    if (n == 0) {
+        return;
+    }
+    float n_inv = gapc_recip_f32((float)n);
+    uint32_t o0, o1;
+    gapc_core_split(outs, &o0, &o1);
+    for (uint32_t o = o0; o < o1; o++) {
+        /* Base offset of output o: its kept index, decoded innermost first. */
+        size_t base = 0;
+        uint32_t rest = o;
+        for (uint32_t d = a->rank; d-- > 0;) {
+            if (!(a->reduced & (1u << d))) {
+                base += (size_t)(rest % a->shape[d]) * stride[d];
+                rest /= a->shape[d];
+            }
+        }
+        /* The window in row-major order: an odometer over the reduced dims. */
+        uint32_t idx[GAPC_EW_MAX_RANK] = {0};
+        size_t off = base;
+        float acc = a->kind == GAPC_REDUCE_MAX ? gapc_f16_to_f32(a->x[off]) : 0.0f;
+        for (uint32_t t = 0; t < n; t++) {
+            float v = gapc_f16_to_f32(a->x[off]);
+            if (a->kind == GAPC_REDUCE_MAX) {
+                if (v > acc) {
+                    acc = v;
+                }
+            } else {
+                acc = acc + v;
+            }
+            for (uint32_t d = a->rank; d-- > 0;) {
+                if (!(a->reduced & (1u << d))) {
+                    continue;
+                }
+                off += stride[d];
+                if (++idx[d] < a->shape[d]) {
+                    break;
+                }
+                off -= (size_t)a->shape[d] * stride[d];
+                idx[d] = 0;
+            }
+        }
+        a->y[o] = gapc_f16_from_f32(a->kind == GAPC_REDUCE_MEAN ? acc * n_inv : acc);
     }
 }
 

@@ -3,14 +3,15 @@
 //! arithmetic is [`crate::numerics`]'; kernels only walk rows and split them.
 //! Tensors are bytes holding 16-bit values little endian.
 
+use crate::bcast::Bcast;
 use crate::check;
 use crate::error::Error;
 use crate::le::Le;
 use crate::numerics::{
-    add_bf16, add_f16, div_bf16, div_f16, exp_bf16, exp_f16, f16_from_f32, f16_to_f32,
-    layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16, recip_bf16, recip_f16,
-    rsqrt_bf16, rsqrt_f16, sigmoid_bf16, sigmoid_f16, softmax_apply, softmax_stats, sub_bf16,
-    sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
+    add_bf16, add_f16, bf16_from_f32, bf16_to_f32, div_bf16, div_f16, exp_bf16, exp_f16,
+    f16_from_f32, f16_to_f32, layernorm_apply, layernorm_stats, linear_f16, mul_bf16, mul_f16,
+    recip_bf16, recip_f16, recip_f32, rsqrt_bf16, rsqrt_f16, rsqrt_f32, sigmoid_bf16, sigmoid_f16,
+    softmax_apply, softmax_stats, sub_bf16, sub_f16, tanh_bf16, tanh_f16, Bf16, F16,
 };
 use crate::split::Split;
 
@@ -132,6 +133,119 @@ pub fn softmax_f16_kernel(a: &SoftmaxF16<'_>, y: &mut [u8], split: Split) -> Res
             continue;
         };
         for i in r * n..(r + 1) * n {
+            let v = softmax_apply(F16(a.x.at16(y, i)), &s);
+            put16(y, i, v.0);
+        }
+    }
+    Ok(())
+}
+
+/// Inference BatchNorm over channels-last f16 pixels (runtime-c
+/// `gapc_batchnorm_f16_args_t`).
+#[derive(Debug, Clone, Copy)]
+pub struct BatchNormF16<'a> {
+    /// `[pixels][channels]` f16.
+    pub x: Input<'a>,
+    pub scale: &'a [u8],
+    pub bias: &'a [u8],
+    pub mean: &'a [u8],
+    pub var: &'a [u8],
+    pub pixels: u32,
+    pub channels: u32,
+    pub eps: f32,
+}
+
+/// `a = scale·rsqrt(var + eps)`, `b = bias − mean·a`, `y = f16(x·a + b)`
+/// (multiply, then add); splits channels; may run in place.
+pub fn batchnorm_f16_kernel(a: &BatchNormF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "batchnorm_f16_kernel";
+    let total = rows_bytes(K, a.pixels, a.channels)?;
+    let c = a.channels as usize;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    for (what, p) in [
+        ("scale", a.scale),
+        ("bias", a.bias),
+        ("mean", a.mean),
+        ("var", a.var),
+    ] {
+        check::operand(K, what, 2 * c, p.len())?;
+    }
+    for ch in split.range(c) {
+        let k = f16_to_f32(f16_at(a.scale, ch)) * rsqrt_f32(f16_to_f32(f16_at(a.var, ch)) + a.eps);
+        let b = f16_to_f32(f16_at(a.bias, ch)) - f16_to_f32(f16_at(a.mean, ch)) * k;
+        for p in 0..a.pixels as usize {
+            let i = p * c + ch;
+            let t = f16_to_f32(F16(a.x.at16(y, i))) * k;
+            put16(y, i, f16_from_f32(t + b).0);
+        }
+    }
+    Ok(())
+}
+
+/// Softmax along a non-last axis (runtime-c `gapc_softmax_axis_f16_args_t`):
+/// `x` is `[outer][n][inner]`; each column of `n` elements at stride `inner`
+/// is one softmax row.
+#[derive(Debug, Clone, Copy)]
+pub struct SoftmaxAxisF16<'a> {
+    pub x: Input<'a>,
+    pub outer: u32,
+    pub n: u32,
+    pub inner: u32,
+}
+
+/// One column of a `[outer][n][inner]` tensor as a [`crate::le::Seq16`].
+struct Column<'s> {
+    bytes: &'s [u8],
+    base: usize,
+    n: usize,
+    stride: usize,
+}
+
+impl crate::le::Seq16 for Column<'_> {
+    fn len16(&self) -> usize {
+        self.n
+    }
+    fn at16(&self, i: usize) -> u16 {
+        u16::load(self.bytes, self.base + i * self.stride).unwrap_or(0)
+    }
+}
+
+/// Softmax of every column; splits columns; may run in place.
+pub fn softmax_axis_f16_kernel(
+    a: &SoftmaxAxisF16<'_>,
+    y: &mut [u8],
+    split: Split,
+) -> Result<(), Error> {
+    const K: &str = "softmax_axis_f16_kernel";
+    let (outer, n, inner) = (a.outer as usize, a.n as usize, a.inner as usize);
+    let total = outer
+        .checked_mul(n)
+        .and_then(|v| v.checked_mul(inner))
+        .and_then(|v| v.checked_mul(2))
+        .ok_or(Error::Shape {
+            kernel: K,
+            what: "addresses overflow",
+        })?;
+    a.x.check(K, total)?;
+    check::operand(K, "y", total, y.len())?;
+    if total == 0 {
+        return Ok(());
+    }
+    for c in split.range(outer * inner) {
+        let base = (c / inner) * n * inner + c % inner;
+        let stats = {
+            let bytes = a.x.bytes(y, 0..total);
+            softmax_stats(&Column {
+                bytes,
+                base,
+                n,
+                stride: inner,
+            })
+        };
+        let Some(s) = stats else { continue };
+        for t in 0..n {
+            let i = base + t * inner;
             let v = softmax_apply(F16(a.x.at16(y, i)), &s);
             put16(y, i, v.0);
         }
@@ -310,6 +424,19 @@ pub enum EwOp {
     Tanh,
     Rsqrt,
     Recip,
+    /// `x == 0 ? x : x·rsqrt_f32(x)` in f32, rounded once (Sqrt, `Pow(x, 0.5)`).
+    Sqrt,
+    /// `x·x` in f32, rounded once (`Pow(x, 2)`).
+    Square,
+}
+
+/// runtime-c `ew_sqrt`: sqrt as `x·rsqrt(x)` (±0 stays, negative x is NaN).
+fn sqrt_f32(x: f32) -> f32 {
+    if x == 0.0 {
+        x
+    } else {
+        x * rsqrt_f32(x)
+    }
 }
 
 impl EwOp {
@@ -329,6 +456,11 @@ impl EwOp {
             EwOp::Tanh => tanh_f16(a),
             EwOp::Rsqrt => rsqrt_f16(a),
             EwOp::Recip => recip_f16(a),
+            EwOp::Sqrt => f16_from_f32(sqrt_f32(f16_to_f32(a))),
+            EwOp::Square => {
+                let f = f16_to_f32(a);
+                f16_from_f32(f * f)
+            }
         }
     }
 
@@ -344,6 +476,11 @@ impl EwOp {
             EwOp::Tanh => tanh_bf16(a),
             EwOp::Rsqrt => rsqrt_bf16(a),
             EwOp::Recip => recip_bf16(a),
+            EwOp::Sqrt => bf16_from_f32(sqrt_f32(bf16_to_f32(a))),
+            EwOp::Square => {
+                let f = bf16_to_f32(a);
+                bf16_from_f32(f * f)
+            }
         }
     }
 }
@@ -402,6 +539,158 @@ pub fn elementwise_f16(a: &Elementwise<'_>, y: &mut [u8], split: Split) -> Resul
             FloatType::Bf16 => a.op.apply_bf16(Bf16(x), Bf16(bv)).0,
         };
         put16(y, i, v);
+    }
+    Ok(())
+}
+
+/// A binary op with numpy broadcasting (runtime-c
+/// `gapc_elementwise_bcast_args_t`): `y` is contiguous `[shape]`, `a` and
+/// `b` are read through the walk of [`Bcast`].
+#[derive(Debug, Clone, Copy)]
+pub struct ElementwiseBcast<'a> {
+    pub a: Input<'a>,
+    pub b: &'a [u8],
+    pub shape: &'a [u32],
+    pub a_strides: &'a [u32],
+    pub b_strides: &'a [u32],
+    pub op: EwOp,
+    pub ty: FloatType,
+}
+
+/// Broadcast binary op into `y`; splits output elements.
+pub fn elementwise_bcast_f16(
+    a: &ElementwiseBcast<'_>,
+    y: &mut [u8],
+    split: Split,
+) -> Result<(), Error> {
+    const K: &str = "elementwise_bcast_f16";
+    if !a.op.is_binary() {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "a unary op on the broadcast kernel",
+        });
+    }
+    let bc = Bcast::new(K, a.shape, a.a_strides, a.b_strides)?;
+    a.a.check(K, bc.a_reach * 2)?;
+    check::operand(K, "b", bc.b_reach * 2, a.b.len())?;
+    check::operand(K, "y", bc.n * 2, y.len())?;
+    let range = split.range(bc.n);
+    let mut w = bc.start(range.start);
+    for i in range {
+        let x = a.a.at16(y, w.ao);
+        let bv = u16::load(a.b, w.bo).unwrap_or(0);
+        let v = match a.ty {
+            FloatType::F16 => a.op.apply_f16(F16(x), F16(bv)).0,
+            FloatType::Bf16 => a.op.apply_bf16(Bf16(x), Bf16(bv)).0,
+        };
+        put16(y, i, v);
+        bc.step(&mut w);
+    }
+    Ok(())
+}
+
+/// The reduction of [`reduce_f16`] (runtime-c `gapc_reduce_kind_t`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ReduceKind {
+    Sum,
+    Mean,
+    Max,
+}
+
+/// ReduceSum/Mean/Max over a contiguous f16 tile (runtime-c
+/// `gapc_reduce_f16_args_t`): dims whose bit is set in `reduced` are
+/// reduced, `y` is row-major over the kept dims.
+#[derive(Debug, Clone, Copy)]
+pub struct ReduceF16<'a> {
+    pub x: &'a [u8],
+    pub shape: &'a [u32],
+    pub reduced: u32,
+    pub kind: ReduceKind,
+}
+
+/// Each output's window in row-major order, accumulated in f32 (sum
+/// `s + f32(v)`, mean `s · recip_f32(n)`, max keeps the first element unless
+/// a later one is greater); splits outputs.
+pub fn reduce_f16(a: &ReduceF16<'_>, y: &mut [u8], split: Split) -> Result<(), Error> {
+    const K: &str = "reduce_f16";
+    let rank = a.shape.len();
+    if rank == 0 || rank > crate::bcast::MAX_RANK {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "rank must be 1..=6",
+        });
+    }
+    let red = |d: usize| a.reduced & (1u32 << d) != 0;
+    let mut stride = [0usize; crate::bcast::MAX_RANK];
+    let (mut outs, mut n, mut s) = (1usize, 1usize, 1usize);
+    for d in (0..rank).rev() {
+        let ext = a.shape[d] as usize;
+        stride[d] = s;
+        s = s.checked_mul(ext).ok_or(Error::Shape {
+            kernel: K,
+            what: "addresses overflow",
+        })?;
+        if red(d) {
+            n *= ext;
+        } else {
+            outs *= ext;
+        }
+    }
+    if n == 0 {
+        return Err(Error::Shape {
+            kernel: K,
+            what: "empty reduction window",
+        });
+    }
+    check::operand(K, "x", s * 2, a.x.len())?;
+    check::operand(K, "y", outs * 2, y.len())?;
+    let n_inv = recip_f32(n as f32);
+    for o in split.range(outs) {
+        let mut base = 0usize;
+        let mut rest = o;
+        for d in (0..rank).rev() {
+            if !red(d) {
+                let ext = a.shape[d] as usize;
+                base += (rest % ext) * stride[d];
+                rest /= ext;
+            }
+        }
+        let at = |i: usize| f16_to_f32(F16(u16::load(a.x, i).unwrap_or(0)));
+        let mut idx = [0usize; crate::bcast::MAX_RANK];
+        let mut off = base;
+        let mut acc = if a.kind == ReduceKind::Max {
+            at(off)
+        } else {
+            0.0
+        };
+        for _ in 0..n {
+            let v = at(off);
+            if a.kind == ReduceKind::Max {
+                if v > acc {
+                    acc = v;
+                }
+            } else {
+                acc += v;
+            }
+            for d in (0..rank).rev() {
+                if !red(d) {
+                    continue;
+                }
+                off += stride[d];
+                idx[d] += 1;
+                if idx[d] < a.shape[d] as usize {
+                    break;
+                }
+                off -= a.shape[d] as usize * stride[d];
+                idx[d] = 0;
+            }
+        }
+        let v = if a.kind == ReduceKind::Mean {
+            acc * n_inv
+        } else {
+            acc
+        };
+        put16(y, o, f16_from_f32(v).0);
     }
     Ok(())
 }

@@ -8,7 +8,10 @@
 //! round (= `add_f16` …); division is `f(f32(a)·recip_f32(f32(b)))`;
 //! sigmoid/exp/tanh are `sigmoid_f16` …; LayerNorm/InstanceNorm use
 //! `layernorm_f16` per row (per channel for InstanceNorm); softmax uses
-//! `softmax_f16` over the last axis; FC/Conv/MatMul accumulate in f32 in
+//! `softmax_f16` along its axis (columns at a stride for a non-last axis);
+//! ReduceSum/Mean/Max use `reduce_f16`, BatchNorm `batchnorm_f16`; Sqrt is
+//! `x·rsqrt_f32(x)`, Pow a constant 2 or 0.5 only ([`pow_kernel`]); binary
+//! ops broadcast as numpy does; FC/Conv/MatMul accumulate in f32 in
 //! index order (`dot_f16` order: kh, kw, ci) and round once after the bias;
 //! ScatterElements(add) accumulates with a storage rounding per update in
 //! index order. Data movement, max and comparisons are exact, so they run on
@@ -28,7 +31,7 @@ use gapc_numerics::float::{
     bf16_from_f32, bf16_to_f32, dequantize_bf16, dequantize_f16, f16_from_f32, f16_to_f32,
 };
 use gapc_numerics::int8::requantize;
-use gapc_numerics::kernels::{layernorm_f16, softmax_f16};
+use gapc_numerics::kernels::{batchnorm_f16, layernorm_f16, reduce_f16, softmax_f16, ReduceKind};
 
 type R<T> = Result<T, String>;
 
@@ -666,6 +669,84 @@ fn avgpool_i8(
     Ok(out)
 }
 
+/// `(outer, n, inner)` of a Softmax over `dims`: the axis of n elements at
+/// stride `inner`; pre-13 (`legacy_2d`) softmax flattens the axis and
+/// everything after it into one contiguous row (inner = 1).
+pub fn softmax_geometry(dims: &[usize], axis: i64, legacy_2d: bool) -> R<(usize, usize, usize)> {
+    let r = dims.len() as i64;
+    let ax = if axis < 0 { axis + r } else { axis };
+    if !(0..r).contains(&ax) {
+        return Err(format!("Softmax axis {axis} is out of range for rank {r}"));
+    }
+    let ax = ax as usize;
+    let outer = dims[..ax].iter().product();
+    if legacy_2d {
+        return Ok((outer, dims[ax..].iter().product(), 1));
+    }
+    Ok((outer, dims[ax], dims[ax + 1..].iter().product()))
+}
+
+/// Which dims of a rank-`rank` input a Reduce reduces: the `axes`
+/// (negative from the end), or with none every dim unless
+/// `noop_with_empty_axes` (ONNX).
+pub fn reduce_mask(rank: usize, axes: &[i64], noop_with_empty_axes: bool) -> R<Vec<bool>> {
+    if axes.is_empty() {
+        return Ok(vec![!noop_with_empty_axes; rank]);
+    }
+    let mut mask = vec![false; rank];
+    for &a in axes {
+        let ax = if a < 0 { a + rank as i64 } else { a };
+        if !(0..rank as i64).contains(&ax) {
+            return Err(format!("Reduce axis {a} is out of range for rank {rank}"));
+        }
+        mask[ax as usize] = true;
+    }
+    Ok(mask)
+}
+
+/// Float sqrt of the contract: `x · rsqrt_f32(x)` in f32 (±0 stays ±0,
+/// a negative x gives NaN), rounded once to storage by the caller.
+pub fn sqrt_f32(x: f32) -> f32 {
+    if x == 0.0 {
+        x
+    } else {
+        x * rsqrt_f32(x)
+    }
+}
+
+/// The float kernels of `Pow(x, e)`: an exponent that is one value (any
+/// shape, all elements equal) of 2 or 0.5. Other exponents have no float
+/// kernel (no general pow without a host libm).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PowKernel {
+    /// `f32(x)·f32(x)`, rounded once.
+    Square,
+    /// [`sqrt_f32`], rounded once.
+    Sqrt,
+}
+
+/// Which float kernel computes `Pow` with these exponent values, if any.
+pub fn pow_kernel(exponent: &[f32]) -> Option<PowKernel> {
+    let (&first, rest) = exponent.split_first()?;
+    if rest.iter().any(|&e| e.to_bits() != first.to_bits()) {
+        return None;
+    }
+    if first == 2.0 {
+        Some(PowKernel::Square)
+    } else if first == 0.5 {
+        Some(PowKernel::Sqrt)
+    } else {
+        None
+    }
+}
+
+fn describe_exponent(e: &[f32]) -> String {
+    match e {
+        [v] => format!("{v}"),
+        _ => format!("tensor of {} values", e.len()),
+    }
+}
+
 fn float_data(v: Vec<f32>, p: Prec) -> Data {
     match p {
         Prec::Fp16 => Data::F16(v.into_iter().map(f16_from_f32).collect()),
@@ -701,7 +782,6 @@ fn float_node(
     if p == Prec::F32 || !has_float {
         return interp(&node.op, ins);
     }
-    let _ = g;
     let unary = |f: fn(f32) -> f32| -> R<Vec<Tensor>> {
         let x = f32s(req(ins, 0)?)?;
         Ok(vec![tensor(
@@ -713,7 +793,7 @@ fn float_node(
         Op::Unary(UnaryOp::Sigmoid) => unary(sigmoid_f32),
         Op::Unary(UnaryOp::Exp) => unary(exp_f32),
         Op::Unary(UnaryOp::Tanh) => unary(tanh_f32),
-        Op::Unary(UnaryOp::Sqrt) => unary(|x| if x == 0.0 { 0.0 } else { x * rsqrt_f32(x) }),
+        Op::Unary(UnaryOp::Sqrt) => unary(sqrt_f32),
         Op::Binary(BinaryOp::Div) => {
             let a = widen(req(ins, 0)?)?;
             let b = widen(req(ins, 1)?)?;
@@ -722,7 +802,44 @@ fn float_node(
             let out = interp(&Op::Binary(BinaryOp::Mul), &[Some(&a), Some(&r)])?;
             out.into_iter().map(|t| narrow(t, p)).collect()
         }
-        Op::Binary(BinaryOp::Pow) => Err(format!("Pow has no {} kernel", p.name())),
+        Op::Binary(BinaryOp::Pow) => {
+            let e = f32s(req(ins, 1)?)?;
+            let constant = node.input(1).and_then(|v| g.const_data(v)).is_some();
+            match pow_kernel(&e).filter(|_| constant) {
+                Some(PowKernel::Square) => unary(|x| x * x),
+                Some(PowKernel::Sqrt) => unary(sqrt_f32),
+                None => Err(format!(
+                    "Pow has no {} kernel for {} exponent {}: only a constant 2 (x·x) or 0.5 (sqrt)",
+                    p.name(),
+                    if constant { "the constant" } else { "a run-time" },
+                    describe_exponent(&e)
+                )),
+            }
+        }
+        Op::Reduce(r) => {
+            if p != Prec::Fp16 {
+                return Err(format!(
+                    "{} is defined for fp16 only (reduce_f16)",
+                    node.op.name()
+                ));
+            }
+            let x = req(ins, 0)?;
+            let axes = match ins.get(1).copied().flatten() {
+                Some(a) => a
+                    .data()
+                    .to_i64_vec()
+                    .ok_or("Reduce axes are not integers")?,
+                None => Vec::new(),
+            };
+            let mask = reduce_mask(x.rank(), &axes, r.noop_with_empty_axes)?;
+            let kind = match r.op {
+                gapc_ir::ReduceOp::Sum => ReduceKind::Sum,
+                gapc_ir::ReduceOp::Mean => ReduceKind::Mean,
+                gapc_ir::ReduceOp::Max => ReduceKind::Max,
+            };
+            let y = reduce_f16(&f16_vec(x)?, x.dims(), &mask, kind).map_err(|e| e.to_string())?;
+            Ok(vec![tensor(od.to_vec(), Data::F16(y))?])
+        }
         Op::PatchCorr { radius } => patch_corr(p, *radius, ins, od),
         Op::LayerNorm { axis, epsilon } => {
             if p != Prec::Fp16 {
@@ -746,6 +863,19 @@ fn float_node(
                 out.extend(layernorm_f16(r, &gamma, &beta, *epsilon).map_err(|e| e.to_string())?);
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
+        }
+        Op::BatchNorm { epsilon, layout } => {
+            let x = req(ins, 0)?;
+            // Channels last: NHWC, or [N, C] whatever the layout.
+            if p != Prec::Fp16 || (*layout != Layout::Nhwc && x.rank() != 2) {
+                return Err(
+                    "BatchNorm is defined for fp16 channels-last only (batchnorm_f16)".into(),
+                );
+            }
+            let ps: Vec<Vec<f16>> = (1..5).map(|i| f16_vec(req(ins, i)?)).collect::<R<_>>()?;
+            let y = batchnorm_f16(&f16_vec(x)?, [&ps[0], &ps[1], &ps[2], &ps[3]], *epsilon)
+                .map_err(|e| e.to_string())?;
+            Ok(vec![tensor(od.to_vec(), Data::F16(y))?])
         }
         Op::InstanceNorm { epsilon, layout } => {
             if p != Prec::Fp16 || *layout != Layout::Nhwc {
@@ -779,20 +909,28 @@ fn float_node(
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
         }
-        Op::Softmax { axis, .. } => {
-            let x = req(ins, 0)?;
-            let r = x.rank() as i64;
-            let ax = if *axis < 0 { axis + r } else { *axis };
-            if p != Prec::Fp16 || ax != r - 1 {
-                return Err(
-                    "Softmax is defined for fp16 over the last axis only (softmax_f16)".into(),
-                );
+        Op::Softmax { axis, legacy_2d } => {
+            if p != Prec::Fp16 {
+                return Err("Softmax is defined for fp16 only (softmax_f16)".into());
             }
-            let row = *x.dims().last().unwrap_or(&1);
+            let x = req(ins, 0)?;
+            let (outer, n, inner) = softmax_geometry(x.dims(), *axis, *legacy_2d)?;
             let xv = f16_vec(x)?;
-            let mut out = Vec::with_capacity(xv.len());
-            for r in xv.chunks(row.max(1)) {
-                out.extend(softmax_f16(r).map_err(|e| e.to_string())?);
+            // softmax_f16 along the axis: the column of n elements at
+            // stride `inner` for every (outer, inner) position.
+            let mut out = vec![f16::ZERO; xv.len()];
+            for o in 0..outer {
+                for i in 0..inner {
+                    let at = |t: usize| (o * n + t) * inner + i;
+                    let col: Vec<f16> = (0..n).map(|t| xv[at(t)]).collect();
+                    for (t, v) in softmax_f16(&col)
+                        .map_err(|e| e.to_string())?
+                        .into_iter()
+                        .enumerate()
+                    {
+                        out[at(t)] = v;
+                    }
+                }
             }
             Ok(vec![tensor(od.to_vec(), Data::F16(out))?])
         }

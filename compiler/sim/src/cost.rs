@@ -37,6 +37,24 @@ pub const NORM_F16: InstrMix = InstrMix { int: 6.0, fp: 6.0 };
 /// fp16 elementwise binary/unary op (add, mul, relu, ...), 2-lane SIMD:
 /// per pair 2 loads + 1 store and 1 vector FPU op.
 pub const ELEMWISE_F16: InstrMix = InstrMix { int: 1.5, fp: 0.5 };
+/// One step of the broadcast odometer (`gapc_bcast_step`): 2 offset adds,
+/// index increment, compare + branch.
+pub const BCAST_STEP_INSTR: f64 = 5.0;
+/// fp16 binary op with general broadcasting (`gapc_elementwise_bcast_f16`),
+/// scalar: 2 loads + 1 store and 1 FPU op, plus the odometer step.
+pub const ELEMWISE_BCAST_F16: InstrMix = InstrMix {
+    int: 3.0 + BCAST_STEP_INSTR,
+    fp: 1.0,
+};
+/// fp16 Reduce per input element (`gapc_reduce_f16`): 1 load, 1 f32 add
+/// (max: compare + move), the odometer step over the reduced dims.
+pub const REDUCE_F16: InstrMix = InstrMix {
+    int: 1.0 + BCAST_STEP_INSTR,
+    fp: 1.0,
+};
+/// Inference BatchNorm per element (`gapc_batchnorm_f16_kernel`), scalar:
+/// load + store + address, f32 multiply then add.
+pub const BATCHNORM_F16: InstrMix = InstrMix { int: 3.0, fp: 2.0 };
 /// Division / reciprocal (bit-trick seed + 3 Newton steps, then a multiply).
 pub const DIV_F16: InstrMix = InstrMix { int: 5.0, fp: 7.0 };
 /// Square root via rsqrt seed + 3 Newton steps.
@@ -111,6 +129,42 @@ fn per_core(total: f64, cores: u32) -> u64 {
     (total / f64::from(cores.max(1))).ceil() as u64
 }
 
+/// Whether a binary elementwise job needs the broadcasting kernel: an input
+/// that is neither the output's size nor a trailing-dims repeat of it (the
+/// flat kernel's `b[i % b_len]`, which takes the repeat as its second
+/// operand, or either one of a commutative op; codegen `flat_binary`).
+fn general_broadcast(k: &Kernel, commutes: bool) -> bool {
+    let Some(y) = first(k, OperandRole::Output(0)) else {
+        return false;
+    };
+    let n = y.elements();
+    let ins: Vec<&Operand> = k
+        .operands
+        .iter()
+        .filter(|o| matches!(o.role, OperandRole::Input(_)))
+        .collect();
+    let repeats = |o: &Operand| {
+        let s: Vec<u64> = o.shape.iter().copied().skip_while(|&d| d == 1).collect();
+        o.elements() == n || (o.elements() > 0 && y.shape.ends_with(&s))
+    };
+    let [a, b] = ins[..] else {
+        return false;
+    };
+    let flat = (a.elements() == n && repeats(b)) || (commutes && b.elements() == n && repeats(a));
+    !flat
+}
+
+/// Whether an int8 add reads an operand of another shape than its output
+/// (the broadcasting `gapc_add_i8_bcast_kernel`).
+fn int8_broadcast(k: &Kernel) -> bool {
+    let Some(y) = first(k, OperandRole::Output(0)) else {
+        return false;
+    };
+    k.operands
+        .iter()
+        .any(|o| matches!(o.role, OperandRole::Input(_)) && o.elements() != y.elements())
+}
+
 /// Ops whose elementwise kernel is exp-based (charged like a softmax element).
 fn is_exp_like(op: &str) -> bool {
     matches!(op, "Exp" | "Sigmoid" | "Tanh" | "Softmax")
@@ -158,6 +212,10 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 cores,
             )
         }
+        KernelKind::ClusterAddInt8 if int8_broadcast(k) => per_core(
+            out as f64 * (i8c.add_cycles_per_elem + BCAST_STEP_INSTR),
+            cores,
+        ),
         KernelKind::ClusterAddInt8 | KernelKind::ClusterElementwiseInt8 => {
             per_core(out as f64 * i8c.add_cycles_per_elem, cores)
         }
@@ -171,11 +229,19 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 mix_cycles(t, k.macs, InstrMix { int: 1.0, fp: 1.0 }, cores)
             }
         }
+        KernelKind::ClusterNormF16 if op == "BatchNormalization" => {
+            // Per channel one rsqrt (a, b), then per element a multiply-add.
+            mix_cycles(t, out, BATCHNORM_F16, cores) + mix_cycles(t, cout, SQRT_F16, cores)
+        }
         KernelKind::ClusterNormF16 | KernelKind::ClusterLayerNormF16 => {
             let rows = pixels;
             mix_cycles(t, out, NORM_F16, cores) + per_core(rows as f64 * ROW_RECIP_FP, cores)
         }
         KernelKind::ClusterSoftmaxF16 => softmax_cycles(t, out, cores),
+        KernelKind::ClusterElementwiseF16 if op.starts_with("Reduce") => {
+            let ins = elems_of(k, |r| r == OperandRole::Input(0));
+            mix_cycles(t, ins, REDUCE_F16, cores)
+        }
         KernelKind::ClusterElementwiseF16 => {
             if is_exp_like(op) {
                 softmax_cycles(t, out, cores)
@@ -183,6 +249,8 @@ pub fn cluster_cost(t: &Target, p: &Program, k: &Kernel, op: &str, cores: u32) -
                 mix_cycles(t, out, DIV_F16, cores)
             } else if op == "Sqrt" {
                 mix_cycles(t, out, SQRT_F16, cores)
+            } else if general_broadcast(k, matches!(op, "Add" | "Mul")) {
+                mix_cycles(t, out, ELEMWISE_BCAST_F16, cores)
             } else {
                 mix_cycles(t, out, ELEMWISE_F16, cores)
             }
