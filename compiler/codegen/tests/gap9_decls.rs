@@ -7,42 +7,18 @@
 //! assumptions about the SDK. Needs riscv64-unknown-elf-gcc (fails, not
 //! skips, without it).
 
+mod common;
+use common::{file, plan_model, repo, tool};
+
 use gapc_codegen::{emit_c, EmitOptions, Modeled, UnknownWeights, WeightsMode};
 use gapc_ir::Graph;
 use gapc_program::Program;
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 const RV_CC: &str = "riscv64-unknown-elf-gcc";
 const RV_NM: &str = "riscv64-unknown-elf-nm";
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn plan_model(rel: &str, dims: &[(&str, usize)]) -> (Graph, Program) {
-    let bytes = std::fs::read(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
-    let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
-        .unwrap_or_else(|e| panic!("{rel}: {e}"))
-        .graph;
-    let dims: BTreeMap<String, usize> = dims.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    gapc_passes::canonicalize(
-        &mut g,
-        &gapc_passes::CanonOptions {
-            dims,
-            layout: gapc_ir::Layout::Nhwc,
-            verify: true,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap_or_else(|e| panic!("{rel}: {e}"));
-    let target = gapc_target::Target::builtin("gap9").unwrap();
-    let prec = gapc_program::Precisions::default_policy_for(&g, &target);
-    let p = gapc_plan::plan(&g, &prec, &target, &gapc_plan::PlanOptions::default())
-        .unwrap_or_else(|e| panic!("{rel}: {e}"));
-    (g, p)
-}
 
 fn opts(net: &str, weights: WeightsMode) -> EmitOptions {
     EmitOptions {
@@ -53,26 +29,6 @@ fn opts(net: &str, weights: WeightsMode) -> EmitOptions {
         }),
         ..EmitOptions::new(net, weights)
     }
-}
-
-fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
-    let (_, b) = files
-        .iter()
-        .find(|(p, _)| p == Path::new(name))
-        .unwrap_or_else(|| panic!("{name} not emitted"));
-    std::str::from_utf8(b).unwrap()
-}
-
-fn tool(name: &str) {
-    let ok = Command::new(name)
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "this test needs `{name}` on PATH (Debian: gcc-riscv64-unknown-elf, see DEVELOPERS.md)"
-    );
 }
 
 /// The C sources of `APP_SRCS` in the emitted Makefile.gapsdk, with
@@ -152,8 +108,8 @@ fn check_stacks(name: &str, c: &Checked) {
 /// (`pi_*`, `eu_*`, `pmsis_*`) or libc/libgcc, never a gapc function no
 /// listed source defines.
 fn check(name: &str, p: &Program, g: &Graph, mode: WeightsMode, extra: &[&str]) -> Checked {
-    tool(RV_CC);
-    tool(RV_NM);
+    tool(RV_CC, "Debian: gcc-riscv64-unknown-elf, see DEVELOPERS.md");
+    tool(RV_NM, "Debian: gcc-riscv64-unknown-elf, see DEVELOPERS.md");
     let files = emit_c(p, g, None, &opts("net", mode)).unwrap();
     let dir = tempfile::Builder::new()
         .prefix(&format!("gapc-gap9-{name}-"))

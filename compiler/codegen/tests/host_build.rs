@@ -3,39 +3,14 @@
 //! log against the Program job by job. Needs gcc and make (fails, not skips,
 //! without them).
 
+mod common;
+use common::{file, plan_model, repo, tool};
+
 use gapc_codegen::{emit_c, CodegenError, EmitOptions, UnknownWeights, WeightsMode};
 use gapc_ir::Graph;
 use gapc_program::{EntityRef, Job, Program};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn plan_model(rel: &str, dims: &[(&str, usize)]) -> (Graph, Program) {
-    let bytes = std::fs::read(repo().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"));
-    let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
-        .unwrap_or_else(|e| panic!("{rel}: {e}"))
-        .graph;
-    let dims: BTreeMap<String, usize> = dims.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    gapc_passes::canonicalize(
-        &mut g,
-        &gapc_passes::CanonOptions {
-            dims,
-            layout: gapc_ir::Layout::Nhwc,
-            verify: true,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap_or_else(|e| panic!("{rel}: {e}"));
-    let target = gapc_target::Target::builtin("gap9").unwrap();
-    let prec = gapc_program::Precisions::default_policy_for(&g, &target);
-    let p = gapc_plan::plan(&g, &prec, &target, &gapc_plan::PlanOptions::default())
-        .unwrap_or_else(|e| panic!("{rel}: {e}"));
-    (g, p)
-}
 
 fn schedule_only(net: &str, weights: WeightsMode) -> EmitOptions {
     EmitOptions {
@@ -48,26 +23,6 @@ fn write_files(dir: &Path, files: &[(PathBuf, Vec<u8>)]) {
     gapc_codegen::host::write_files(dir, files).unwrap();
 }
 
-fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
-    let (_, b) = files
-        .iter()
-        .find(|(p, _)| p == Path::new(name))
-        .unwrap_or_else(|| panic!("{name} not emitted"));
-    std::str::from_utf8(b).unwrap()
-}
-
-fn tool(name: &str) {
-    let ok = Command::new(name)
-        .arg("--version")
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    assert!(
-        ok,
-        "this test needs `{name}` on PATH to build the emitted C (install gcc and make)"
-    );
-}
-
 struct Run {
     log: String,
     outputs: Vec<Vec<u8>>,
@@ -77,8 +32,8 @@ struct Run {
 
 /// Builds and runs the emitted program.
 fn build_and_run(name: &str, p: &Program, g: &Graph, mode: WeightsMode) -> Run {
-    tool("gcc");
-    tool("make");
+    tool("gcc", "install gcc and make");
+    tool("make", "install gcc and make");
     let files = emit_c(p, g, None, &schedule_only("net", mode)).unwrap();
     let dir = tempfile::Builder::new()
         .prefix(&format!("gapc-codegen-{name}-"))

@@ -3,51 +3,17 @@
 //! file set, one logged statement per job in order, stubs equal to the C
 //! emitter's, determinism, escaping of the runtime path, template override.
 
+mod common;
+use common::{file, plan_model, repo};
+
 use gapc_codegen::{emit_c, emit_rust, CodegenError, EmitOptions, UnknownWeights, WeightsMode};
-use gapc_ir::Graph;
-use gapc_program::Program;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn plan_model(rel: &str, dims: &[(&str, usize)]) -> (Graph, Program) {
-    let bytes = std::fs::read(repo().join(rel)).unwrap();
-    let mut g = gapc_onnx::import(&bytes, &gapc_onnx::NoExternalData)
-        .unwrap()
-        .graph;
-    let dims: BTreeMap<String, usize> = dims.iter().map(|(k, v)| (k.to_string(), *v)).collect();
-    gapc_passes::canonicalize(
-        &mut g,
-        &gapc_passes::CanonOptions {
-            dims,
-            layout: gapc_ir::Layout::Nhwc,
-            verify: true,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap();
-    let target = gapc_target::Target::builtin("gap9").unwrap();
-    let prec = gapc_program::Precisions::default_policy_for(&g, &target);
-    let p = gapc_plan::plan(&g, &prec, &target, &gapc_plan::PlanOptions::default()).unwrap();
-    (g, p)
-}
 
 fn schedule_only(net: &str) -> EmitOptions {
     EmitOptions {
         unknown_weights: UnknownWeights::Zero,
         ..EmitOptions::new(net, WeightsMode::Binary)
     }
-}
-
-fn file<'a>(files: &'a [(PathBuf, Vec<u8>)], name: &str) -> &'a str {
-    let (_, b) = files
-        .iter()
-        .find(|(p, _)| p == Path::new(name))
-        .unwrap_or_else(|| panic!("{name} not emitted"));
-    std::str::from_utf8(b).unwrap()
 }
 
 const CNN: &str = "models/thirdparty/tf2onnx_cnn/model.onnx";
