@@ -37,6 +37,25 @@ fn compile_verify(model: &str, args: &[&str]) -> String {
     stdout
 }
 
+/// Runs `gapc compile MODEL -o <tmp> ARGS` expecting a refusal: asserts it
+/// failed and wrote no output directory, and returns its stderr.
+fn compile_refused(model: &str, args: &[&str]) -> String {
+    let out = tempfile::tempdir().unwrap();
+    let target = out.path().join("out");
+    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
+        .arg("compile")
+        .arg(repo().join(model))
+        .arg("-o")
+        .arg(&target)
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&r.stderr).into_owned();
+    assert!(!r.status.success(), "{stderr}");
+    assert!(!target.exists(), "an output directory was written");
+    stderr
+}
+
 fn verified_line(stdout: &str) -> &str {
     stdout
         .lines()
@@ -444,15 +463,10 @@ fn patchcorr_verifies_bit_exact() {
 /// is written.
 #[test]
 fn patchcorr_too_big_for_l2_is_a_clear_error() {
-    let out = tempfile::tempdir().unwrap();
-    let target = out.path().join("pc");
     let d = repo().join("models/data/patchcorr/test.npz");
-    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
-        .arg("compile")
-        .arg(repo().join("models/onnx/patchcorr.onnx"))
-        .arg("-o")
-        .arg(&target)
-        .args([
+    let stderr = compile_refused(
+        "models/onnx/patchcorr.onnx",
+        &[
             "--dim",
             "edges=24",
             "--dim",
@@ -466,19 +480,15 @@ fn patchcorr_too_big_for_l2_is_a_clear_error() {
             "--l2-usable",
             "200000",
             "--calib",
-        ])
-        .arg(&d)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success(), "{stderr}");
+            d.to_str().unwrap(),
+        ],
+    );
     // fmap f16 [2,64,24,32] = 196,608 B + gmap f16 [12,64,3,3] = 13,824 B.
     assert!(
         stderr.contains("PatchCorr needs fmap and gmap resident in L2")
             && stderr.contains("= 210432 bytes, 200000 available (short by 10432)"),
         "{stderr}"
     );
-    assert!(!target.exists(), "an output directory was written");
 }
 
 /// The committed BundleAdjust instance (7 poses, 28 patches, 88 edges) in
@@ -513,15 +523,10 @@ fn bundleadjust_verifies_bit_exact() {
 /// planning with the bytes and the shortfall, and nothing is written.
 #[test]
 fn bundleadjust_too_big_for_l1_is_a_clear_error() {
-    let out = tempfile::tempdir().unwrap();
-    let target = out.path().join("ba");
     let d = repo().join("models/data/bundleadjust/test.npz");
-    let r = Command::new(env!("CARGO_BIN_EXE_gapc"))
-        .arg("compile")
-        .arg(repo().join("models/onnx/bundleadjust.onnx"))
-        .arg("-o")
-        .arg(&target)
-        .args([
+    let stderr = compile_refused(
+        "models/onnx/bundleadjust.onnx",
+        &[
             "--dim",
             "edges=88",
             "--dim",
@@ -531,17 +536,13 @@ fn bundleadjust_too_big_for_l1_is_a_clear_error() {
             "--l1-usable",
             "8000",
             "--calib",
-        ])
-        .arg(&d)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success(), "{stderr}");
+            d.to_str().unwrap(),
+        ],
+    );
     // 36 unknowns, 28 patches: 36² + 36·28 + 4·28 + 2·36 + 7·7 + 3·28 = 2,621 words.
     assert!(
         stderr.contains("BundleAdjust runs as one job with its work arrays in L1")
             && stderr.contains("need 10484 bytes, 8000 available (short by 2484)"),
         "{stderr}"
     );
-    assert!(!target.exists(), "an output directory was written");
 }
